@@ -1,0 +1,217 @@
+"""The two joint controllers behind one interface: the paper's NN controller and PD.
+
+A controller is sampled like a co-simulation component: :meth:`Controller.output`
+computes u_e at t_k from the measurements and the reference at t_k (direct
+feedthrough), the master holds u_e over the step, and :meth:`Controller.step`
+advances the controller's own state (the NN weights) from t_k to t_k + h with the
+errors of t_k held.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import numpy as np
+
+from .arm import ArmModel
+from .parameters import NNParameters, PDParameters
+
+Vec = Sequence[float]
+
+
+def _limit(u: list[float], u_max: float) -> list[float]:
+    """Clip each voltage to [-u_max, u_max]; u_max = 0 means no supply limit."""
+    if u_max <= 0.0:
+        return u
+    return [min(u_max, max(-u_max, v)) for v in u]
+
+
+class Controller(ABC):
+    """Measurements and reference in, armature voltages out."""
+
+    @abstractmethod
+    def output(self, q: Vec, dq: Vec, i: Vec, q_d: Vec, dq_d: Vec, ddq_d: Vec) -> list[float]:
+        """u_e (V, 3) at t_k from q (rad), dq (rad/s), i (A) and the reference at t_k."""
+
+    def step(self, h: float) -> None:  # noqa: B027 - a stateless controller has nothing to do
+        """Advance the internal state over a step of h seconds."""
+
+    def reset(self) -> None:  # noqa: B027
+        """Return to the initial internal state."""
+
+    def get_state(self) -> list[float]:
+        """The internal state as a flat list of floats."""
+        return []
+
+    def set_state(self, state: Sequence[float]) -> None:
+        """Restore a state from :meth:`get_state`."""
+        if len(state) != 0:
+            raise ValueError(f"{type(self).__name__} state must be empty, got {len(state)}")
+
+
+class PDController(Controller):
+    """u_e = lambda1 de + lambda2 e (eq. 22), optionally limited to |u_e| <= u_max."""
+
+    def __init__(self, params: PDParameters | None = None) -> None:
+        self.params = params if params is not None else PDParameters()
+
+    def output(self, q, dq, i, q_d, dq_d, ddq_d) -> list[float]:
+        lam1, lam2 = self.params.lambda1, self.params.lambda2
+        u = [lam1 * (dq_d[k] - dq[k]) + lam2 * (q_d[k] - q[k]) for k in range(3)]
+        return _limit(u, self.params.u_max)
+
+
+def _sigmoid(v_half: np.ndarray, x: list[float]) -> np.ndarray:
+    """phi(V x) for the halved input weights v_half = V / 2.
+
+    The tanh form cannot overflow, unlike 1 / (1 + exp(-V x)) for large negative V x.
+    """
+    phi = np.tanh(np.dot(v_half, x))
+    phi *= 0.5
+    phi += 0.5
+    return phi
+
+
+class NNController(Controller):
+    """The Lyapunov-designed NN controller of the paper (eqs. 5, 6, 13, 14, 16, 17).
+
+    Two one-hidden-layer networks with fixed input weights V1 (hidden, 16) and
+    V2 (hidden, 13) drawn once from U[-1, 1] with ``seed``, and adapted output
+    weights W1e, W2e (hidden, 3), zero at the start:
+
+        X1 = [e, de, q_d, dq_d, ddq_d, 1],  X2 = [xi, eta, dq, I, 1]
+        u1 = W1e^T phi(V1 X1) + alpha1 M xi
+        I_d = Km^-1 (M ddq_d + C dq_d + D dq + g + u1)
+        u2 = W2e^T phi(V2 X2) + alpha2 L eta,  eta = I_d - I
+        u_e = R I_d + K dq_d + u2
+
+    M, C, D, g, L, R, K, Km are the controller's nominal model, ``params.arm`` and
+    ``params.motor``. Over a step the errors are held, so eqs. 16-17 are linear ODEs
+    with constant coefficients, dW = a - c W, and are integrated exactly:
+    W(t + h) = W e^{-c h} + a (1 - e^{-c h}) / c.
+    """
+
+    def __init__(self, params: NNParameters | None = None) -> None:
+        p = params if params is not None else NNParameters()
+        self.params = p
+        self.model = ArmModel(p.arm)
+        rng = np.random.default_rng(p.seed)
+        self.V1 = rng.uniform(-1.0, 1.0, size=(p.hidden, 16))
+        self.V2 = rng.uniform(-1.0, 1.0, size=(p.hidden, 13))
+        self.W1 = np.zeros((p.hidden, 3))
+        self.W2 = np.zeros((p.hidden, 3))
+        # Halved copies: phi(x) = 1/2 + 1/2 tanh(x/2) costs one dot product and one tanh.
+        self._V1_half = 0.5 * self.V1
+        self._V2_half = 0.5 * self.V2
+        self._phi1 = np.zeros(p.hidden)
+        self._phi2 = np.zeros(p.hidden)
+        self.xi = [0.0, 0.0, 0.0]
+        self.eta = [0.0, 0.0, 0.0]
+        self.V1_value = 0.0
+
+    def reset(self) -> None:
+        self.W1[:] = 0.0
+        self.W2[:] = 0.0
+        self.xi = [0.0, 0.0, 0.0]
+        self.eta = [0.0, 0.0, 0.0]
+        self.V1_value = 0.0
+
+    def output(self, q, dq, i, q_d, dq_d, ddq_d) -> list[float]:
+        p = self.params
+        mot = p.motor
+        alpha = p.alpha
+        e = [q_d[0] - q[0], q_d[1] - q[1], q_d[2] - q[2]]
+        de = [dq_d[0] - dq[0], dq_d[1] - dq[1], dq_d[2] - dq[2]]
+        xi = [de[0] + alpha * e[0], de[1] + alpha * e[1], de[2] + alpha * e[2]]
+        m11, m22, m23, m33, cv1, cv2, cv3, g2, g3, d1, d2, d3 = self.model.control_terms(
+            q, dq, dq_d
+        )
+        phi1 = _sigmoid(self._V1_half, [*e, *de, *q_d, *dq_d, *ddq_d, 1.0])
+        nn1 = (phi1 @ self.W1).tolist()
+        a1 = p.alpha1
+        u1 = (
+            nn1[0] + a1 * m11 * xi[0],
+            nn1[1] + a1 * (m22 * xi[1] + m23 * xi[2]),
+            nn1[2] + a1 * (m23 * xi[1] + m33 * xi[2]),
+        )
+        km = mot.Km
+        i_d = (
+            (m11 * ddq_d[0] + cv1 + d1 + u1[0]) / km[0],
+            (m22 * ddq_d[1] + m23 * ddq_d[2] + cv2 + d2 + g2 + u1[1]) / km[1],
+            (m23 * ddq_d[1] + m33 * ddq_d[2] + cv3 + d3 + g3 + u1[2]) / km[2],
+        )
+        eta = [i_d[0] - i[0], i_d[1] - i[1], i_d[2] - i[2]]
+        phi2 = _sigmoid(self._V2_half, [*xi, *eta, *dq, *i, 1.0])
+        nn2 = (phi2 @ self.W2).tolist()
+        L, R, K, a2 = mot.L, mot.R, mot.K, p.alpha2
+        u = [R[k] * i_d[k] + K[k] * dq_d[k] + nn2[k] + a2 * L[k] * eta[k] for k in range(3)]
+        self._phi1, self._phi2 = phi1, phi2
+        self.xi, self.eta = xi, eta
+        xi_m_xi = m11 * xi[0] ** 2 + m22 * xi[1] ** 2 + 2.0 * m23 * xi[1] * xi[2] + m33 * xi[2] ** 2
+        self.V1_value = 0.5 * (
+            e[0] ** 2 + e[1] ** 2 + e[2] ** 2
+            + xi_m_xi
+            + L[0] * eta[0] ** 2 + L[1] * eta[1] ** 2 + L[2] * eta[2] ** 2
+        )
+        return _limit(u, p.u_max)
+
+    def step(self, h: float) -> None:
+        p = self.params
+        xi, eta = self.xi, self.eta
+        xi_norm = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
+        zeta_norm = math.sqrt(xi_norm**2 + eta[0] ** 2 + eta[1] ** 2 + eta[2] ** 2)
+        decay1, gain1 = _exact_decay(p.k2 * xi_norm, h)
+        decay2, gain2 = _exact_decay(p.k2 * zeta_norm, h)
+        W1 = self.W1
+        W1 *= decay1
+        W1 += np.outer(self._phi1, [p.k1 * gain1 * v for v in xi])
+        W2 = self.W2
+        W2 *= decay2
+        W2 += np.outer(self._phi2, [p.k1 * gain2 * v for v in eta])
+
+    @property
+    def W1_norm(self) -> float:
+        """Frobenius norm of W1e."""
+        return math.sqrt(float(np.vdot(self.W1, self.W1)))
+
+    @property
+    def W2_norm(self) -> float:
+        """Frobenius norm of W2e."""
+        return math.sqrt(float(np.vdot(self.W2, self.W2)))
+
+    def get_state(self) -> list[float]:
+        """W1e, W2e (row-major) and the held xi, eta, phi1, phi2, V1."""
+        return [
+            *self.W1.ravel().tolist(),
+            *self.W2.ravel().tolist(),
+            *self.xi,
+            *self.eta,
+            *self._phi1.tolist(),
+            *self._phi2.tolist(),
+            self.V1_value,
+        ]
+
+    def set_state(self, state: Sequence[float]) -> None:
+        n = self.params.hidden
+        size = 3 * n
+        expected = 2 * size + 6 + 2 * n + 1
+        if len(state) != expected:
+            raise ValueError(f"NN controller state must have {expected} values, got {len(state)}")
+        values = np.asarray(state, dtype=float)
+        self.W1[:] = values[0:size].reshape(n, 3)
+        self.W2[:] = values[size : 2 * size].reshape(n, 3)
+        k = 2 * size
+        self.xi = values[k : k + 3].tolist()
+        self.eta = values[k + 3 : k + 6].tolist()
+        self._phi1 = values[k + 6 : k + 6 + n].copy()
+        self._phi2 = values[k + 6 + n : k + 6 + 2 * n].copy()
+        self.V1_value = float(values[-1])
+
+
+def _exact_decay(c: float, h: float) -> tuple[float, float]:
+    """(e^{-c h}, (1 - e^{-c h}) / c) for c >= 0, the latter -> h as c -> 0."""
+    if c * h < 1e-12:
+        return 1.0, h
+    return math.exp(-c * h), -math.expm1(-c * h) / c

@@ -1,0 +1,281 @@
+"""Parameter sets of the UVMS arm model, in SI units.
+
+Every default is the one stated in ``docs/model.md``: the seed paper's values where
+it gives them, the documented choices elsewhere. Each set validates itself on
+construction and raises :class:`ValueError` naming the bad field and what was
+expected, so that an invalid parameter never reaches the integrator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+Vector3 = tuple[float, float, float]
+
+
+def _check_vector(owner: str, name: str, value: Vector3) -> None:
+    if len(value) != 3:
+        raise ValueError(f"{owner}.{name} must have 3 elements, got {len(value)}")
+    for k, v in enumerate(value, start=1):
+        if not math.isfinite(v):
+            raise ValueError(f"{owner}.{name}[{k}] must be finite, got {v}")
+
+
+def _check_positive(owner: str, name: str, value: Vector3 | float) -> None:
+    values = value if isinstance(value, tuple) else (value,)
+    for k, v in enumerate(values, start=1):
+        label = f"{owner}.{name}[{k}]" if isinstance(value, tuple) else f"{owner}.{name}"
+        if not (math.isfinite(v) and v > 0.0):
+            raise ValueError(f"{label} must be > 0, got {v}")
+
+
+def _check_non_negative(owner: str, name: str, value: Vector3 | float) -> None:
+    values = value if isinstance(value, tuple) else (value,)
+    for k, v in enumerate(values, start=1):
+        label = f"{owner}.{name}[{k}]" if isinstance(value, tuple) else f"{owner}.{name}"
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"{label} must be >= 0, got {v}")
+
+
+def _as_vectors(obj: object) -> None:
+    """Turn list-valued fields into tuples so that frozen instances stay hashable."""
+    for f in fields(obj):  # type: ignore[arg-type]
+        value = getattr(obj, f.name)
+        if isinstance(value, list):
+            object.__setattr__(obj, f.name, tuple(float(v) for v in value))
+
+
+@dataclass(frozen=True)
+class ArmParameters:
+    """Rigid-body and hydrodynamic parameters of the RRR arm.
+
+    Attributes
+    ----------
+    l : link lengths (3,), m.
+    m : link masses (3,), kg.
+    r : link radii of the uniform solid cylinders (3,), m.
+    b : linear viscous joint friction (3,), N m s/rad.
+    hydrodynamics : buoyancy, added mass and drag together; False gives the dry arm.
+    rho : water density, kg/m^3.
+    Ca : transverse added-mass coefficient, dimensionless.
+    Cd : cross-flow drag coefficient, dimensionless.
+    strips : Gauss-Legendre nodes for the drag integral along link 3 (links 1 and 2
+        have closed forms). The default 10 is at least as accurate as 20 midpoint
+        strips (median, 95th percentile and worst case over random states).
+    gravity : gravitational acceleration along -z0, m/s^2.
+    """
+
+    l: Vector3 = (1.0, 1.0, 1.0)
+    m: Vector3 = (1.0, 1.0, 2.0)
+    r: Vector3 = (0.015, 0.015, 0.015)
+    b: Vector3 = (0.0, 0.0, 0.0)
+    hydrodynamics: bool = True
+    rho: float = 1025.0
+    Ca: float = 1.0
+    Cd: float = 1.1
+    strips: int = 10
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        _as_vectors(self)
+        owner = "arm"
+        for name in ("l", "m", "r", "b"):
+            _check_vector(owner, name, getattr(self, name))
+        _check_positive(owner, "l", self.l)
+        _check_positive(owner, "m", self.m)
+        _check_positive(owner, "r", self.r)
+        _check_non_negative(owner, "b", self.b)
+        _check_non_negative(owner, "rho", self.rho)
+        _check_non_negative(owner, "Ca", self.Ca)
+        _check_non_negative(owner, "Cd", self.Cd)
+        _check_non_negative(owner, "gravity", self.gravity)
+        if int(self.strips) != self.strips or self.strips < 1:
+            raise ValueError(f"{owner}.strips must be an integer >= 1, got {self.strips}")
+
+
+@dataclass(frozen=True)
+class MotorParameters:
+    """Armature-controlled DC motors of eqs. 3-4 (one per joint).
+
+    Attributes
+    ----------
+    L : armature inductance (3,), H.
+    R : armature resistance (3,), Ohm.
+    K : back-EMF constant (3,), V s/rad.
+    Km : torque constant (3,), N m/A.
+    """
+
+    L: Vector3 = (0.1, 0.1, 0.1)
+    R: Vector3 = (1.0, 1.0, 1.0)
+    K: Vector3 = (0.5, 0.5, 0.5)
+    Km: Vector3 = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        _as_vectors(self)
+        owner = "motor"
+        for name in ("L", "R", "K", "Km"):
+            _check_vector(owner, name, getattr(self, name))
+        _check_positive(owner, "L", self.L)
+        _check_non_negative(owner, "R", self.R)
+        _check_non_negative(owner, "K", self.K)
+        _check_non_negative(owner, "Km", self.Km)
+
+
+@dataclass(frozen=True)
+class DisturbanceParameters:
+    """Vehicle-interaction torque on joint 1 and the end-effector force pulse.
+
+    Attributes
+    ----------
+    w_min, w_max : bounds of the uniform interaction torque, N m.
+    w_period : hold time of one disturbance sample, s.
+    seed : seed of the disturbance sequence.
+    pulse_start, pulse_stop : the pulse acts for pulse_start <= t < pulse_stop, s.
+    pulse_force : pulse magnitude, N.
+    pulse_dir : pulse direction in frame 0 (normalised internally).
+    """
+
+    w_min: float = 0.0
+    w_max: float = 200.0
+    w_period: float = 1e-3
+    seed: int = 1
+    pulse_start: float = 1.5
+    pulse_stop: float = 1.7
+    pulse_force: float = 200.0
+    pulse_dir: Vector3 = (0.0, 0.0, -1.0)
+
+    def __post_init__(self) -> None:
+        _as_vectors(self)
+        owner = "disturbance"
+        for name in ("w_min", "w_max", "pulse_start", "pulse_stop", "pulse_force"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{owner}.{name} must be finite, got {getattr(self, name)}")
+        if self.w_min > self.w_max:
+            raise ValueError(
+                f"{owner}.w_min must be <= w_max, got w_min={self.w_min} > w_max={self.w_max}"
+            )
+        _check_positive(owner, "w_period", self.w_period)
+        if self.pulse_stop < self.pulse_start:
+            raise ValueError(
+                f"{owner}.pulse_stop must be >= pulse_start, got "
+                f"pulse_stop={self.pulse_stop} < pulse_start={self.pulse_start}"
+            )
+        _check_vector(owner, "pulse_dir", self.pulse_dir)
+        if self.pulse_force != 0.0 and math.hypot(*self.pulse_dir) == 0.0:
+            raise ValueError(f"{owner}.pulse_dir must be a non-zero vector, got {self.pulse_dir}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise ValueError(f"{owner}.seed must be an integer >= 0, got {self.seed}")
+
+
+@dataclass(frozen=True)
+class PlantParameters:
+    """The whole plant: arm, motors, disturbances, initial state and integrator.
+
+    Attributes
+    ----------
+    q0, dq0, i0 : initial joint angles (rad), rates (rad/s) and currents (A), each (3,).
+    max_step : largest internal RK4 step, s.
+    """
+
+    arm: ArmParameters = field(default_factory=ArmParameters)
+    motor: MotorParameters = field(default_factory=MotorParameters)
+    disturbance: DisturbanceParameters = field(default_factory=DisturbanceParameters)
+    q0: Vector3 = (0.0, 1.0, 0.0)
+    dq0: Vector3 = (0.0, 0.0, 0.0)
+    i0: Vector3 = (0.0, 0.0, 0.0)
+    max_step: float = 1e-3
+
+    def __post_init__(self) -> None:
+        _as_vectors(self)
+        for name in ("q0", "dq0", "i0"):
+            _check_vector("plant", name, getattr(self, name))
+        _check_positive("plant", "max_step", self.max_step)
+
+
+@dataclass(frozen=True)
+class TrajectoryParameters:
+    """q_d = offset + amplitude sin(omega t + phase), per joint; defaults give
+    q_d = [sin t, cos t, sin t] rad.
+
+    Attributes
+    ----------
+    offset : rad (3,). amplitude : rad (3,). omega : rad/s (3,). phase : rad (3,).
+    l : link lengths used for the reference end-effector position, m (3,).
+    """
+
+    offset: Vector3 = (0.0, 0.0, 0.0)
+    amplitude: Vector3 = (1.0, 1.0, 1.0)
+    omega: Vector3 = (1.0, 1.0, 1.0)
+    phase: Vector3 = (0.0, math.pi / 2, 0.0)
+    l: Vector3 = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        _as_vectors(self)
+        for name in ("offset", "amplitude", "omega", "phase", "l"):
+            _check_vector("trajectory", name, getattr(self, name))
+        _check_positive("trajectory", "l", self.l)
+
+
+def _check_u_max(owner: str, u_max: float) -> None:
+    if math.isnan(u_max) or u_max < 0.0:
+        raise ValueError(f"{owner}.u_max must be >= 0 (0 disables the limit), got {u_max}")
+
+
+@dataclass(frozen=True)
+class NNParameters:
+    """The paper's NN controller (eqs. 5, 6, 13, 14, 16, 17).
+
+    Attributes
+    ----------
+    alpha : error filter gain of xi = de + alpha e, 1/s.
+    alpha1, alpha2 : robust gains of u1 and u2, 1/s.
+    k1, k2 : weight learning rate and sigma-modification gain.
+    hidden : sigmoid neurons per network.
+    seed : seed of the fixed input weights, drawn from U[-1, 1].
+    u_max : supply limit |u_e| <= u_max, V; 0 disables it.
+    arm, motor : the controller's nominal model.
+    """
+
+    alpha: float = 5.0
+    alpha1: float = 200.0
+    alpha2: float = 200.0
+    k1: float = 50.0
+    k2: float = 0.8
+    hidden: int = 20
+    seed: int = 7
+    u_max: float = 0.0
+    arm: ArmParameters = field(default_factory=ArmParameters)
+    motor: MotorParameters = field(default_factory=MotorParameters)
+
+    def __post_init__(self) -> None:
+        owner = "nn"
+        for name in ("alpha", "alpha1", "alpha2", "k1", "k2"):
+            _check_non_negative(owner, name, getattr(self, name))
+        if int(self.hidden) != self.hidden or self.hidden < 1:
+            raise ValueError(f"{owner}.hidden must be an integer >= 1, got {self.hidden}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise ValueError(f"{owner}.seed must be an integer >= 0, got {self.seed}")
+        _check_u_max(owner, self.u_max)
+        _check_positive("nn.model", "Km", self.motor.Km)
+
+
+@dataclass(frozen=True)
+class PDParameters:
+    """The PD baseline of eq. 22: u_e = lambda1 de + lambda2 e.
+
+    Attributes
+    ----------
+    lambda1 : derivative gain, V s/rad. lambda2 : proportional gain, V/rad.
+    u_max : supply limit |u_e| <= u_max, V; 0 disables it.
+    """
+
+    lambda1: float = 300.0
+    lambda2: float = 300.0
+    u_max: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("lambda1", "lambda2"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"pd.{name} must be finite, got {getattr(self, name)}")
+        _check_u_max("pd", self.u_max)
