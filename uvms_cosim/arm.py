@@ -17,8 +17,9 @@ Underwater terms (strip theory, ``docs/model.md``):
   integrated in closed form into M(q);
 * drag: 1/2 rho Cd (2 r_i) |v_n| v_n per unit length on the normal velocity. On link 2
   the normal velocity is s w with a fixed w, so its integral is closed; on link 3 it
-  is a + b s with a, b in the plane normal to the link, integrated by a
-  Gauss-Legendre rule of ``strips`` nodes.
+  is a + b s with a, b in the plane normal to the link, and the integrals of
+  |a + b s| s^k have closed forms too (see ``_speed_moments``), with a
+  Gauss-Legendre rule of ``strips`` nodes where those would be ill-conditioned.
 """
 
 from __future__ import annotations
@@ -149,25 +150,58 @@ class ArmModel:
         d1 = k2 * wt * c2
         d2 = k2 * dq2
         d3 = 0.0
-        # Link 3: v_t(s) = (l2 c2 + s c23) dq1, v_n(s) = l2 c3 dq2 + s (dq2 + dq3).
-        at = l2 * c2
-        an = l2 * c3 * dq2
-        dq23 = dq2 + dq3
-        f1 = f2 = f3 = 0.0
-        for s, w in self._nodes3:
-            lever = at + s * c23
-            vt = lever * dq1
-            vn = an + s * dq23
-            sp = w * math.sqrt(vt * vt + vn * vn)
-            f1 += sp * vt * lever
-            sn = sp * vn
-            f2 += sn
-            f3 += sn * s
+        # Link 3: v(s) = a + b s in the (out-of-plane, in-plane normal) basis, with
+        # a = (l2 c2 dq1, l2 c3 dq2) and b = (c23 dq1, dq2 + dq3).
+        at, an = l2 * c2 * dq1, l2 * c3 * dq2
+        bt, bn = c23 * dq1, dq2 + dq3
+        j0, j1, j2 = self._speed_moments(at, an, bt, bn)
+        # The integrals of |v| v and |v| v s, then their projections on the joints.
+        i0t, i1t = at * j0 + bt * j1, at * j1 + bt * j2
+        i0n, i1n = an * j0 + bn * j1, an * j1 + bn * j2
         k3 = self._kd3
-        d1 += k3 * f1
-        d2 += k3 * (f2 * l2 * c3 + f3)
-        d3 += k3 * f3
+        d1 += k3 * (l2 * c2 * i0t + c23 * i1t)
+        d2 += k3 * (l2 * c3 * i0n + i1n)
+        d3 += k3 * i1n
         return d1, d2, d3
+
+    def _speed_moments(self, at: float, an: float, bt: float, bn: float):
+        """J_k = integral over [0, l3] of |a + b s| s^k ds for k = 0, 1, 2.
+
+        With |a + b s|^2 = B ((s - s0)^2 + h^2), s0 = -a.b / B, h = |a x b| / B, the
+        integrals have closed forms in u = s - s0. They are used whenever s0 lies
+        within a few link lengths, where they are well conditioned; farther away the
+        speed is nearly affine along the link and the Gauss-Legendre rule of
+        ``strips`` nodes is accurate, while the closed forms would cancel.
+        """
+        length = self.l3
+        big_b = bt * bt + bn * bn
+        aa = at * at + an * an
+        if big_b <= 1e-24 * (aa + 1e-300):
+            speed = math.sqrt(aa)  # v is constant along the link
+            return speed * length, speed * length**2 / 2.0, speed * length**3 / 3.0
+        s0 = -(at * bt + an * bn) / big_b
+        if abs(s0) > 4.0 * length:
+            j0 = j1 = j2 = 0.0
+            for s, w in self._nodes3:
+                vt = at + bt * s
+                vn = an + bn * s
+                sp = w * math.sqrt(vt * vt + vn * vn)
+                j0 += sp
+                j1 += sp * s
+                j2 += sp * s * s
+            return j0, j1, j2
+        cross = at * bn - an * bt
+        h2 = cross * cross / (big_b * big_b)
+        u0, u1 = -s0, length - s0
+        f0a, f1a, f2a = _sqrt_moments(u0, h2)
+        f0b, f1b, f2b = _sqrt_moments(u1, h2)
+        d0, d1, d2 = f0b - f0a, f1b - f1a, f2b - f2a
+        root_b = math.sqrt(big_b)
+        return (
+            root_b * d0,
+            root_b * (d1 + s0 * d0),
+            root_b * (d2 + 2.0 * s0 * d1 + s0 * s0 * d0),
+        )
 
     def terms(self, q1: float, q2: float, q3: float, dq1: float, dq2: float, dq3: float):
         """All of eq. 2's state-dependent terms as floats, for the integrator.
@@ -307,6 +341,16 @@ class ArmModel:
         r3 = float(tau[2]) - h3 - g3 - d3
         det = m22 * m33 - m23 * m23
         return np.array([r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det])
+
+
+def _sqrt_moments(u: float, h2: float) -> tuple[float, float, float]:
+    """Antiderivatives of S, u S and u^2 S at u, where S = sqrt(u^2 + h2)."""
+    root = math.sqrt(u * u + h2)
+    # h2 asinh(u / h) -> 0 as h -> 0; below the threshold it is under 1e-30 u^2.
+    log_term = h2 * math.asinh(u / math.sqrt(h2)) if h2 > 1e-30 * (u * u + 1e-300) else 0.0
+    f0 = 0.5 * (u * root + log_term)
+    cube = root * root * root
+    return f0, cube / 3.0, 0.25 * (u * cube - h2 * f0)
 
 
 def end_effector_position(q, lengths) -> tuple[float, float, float]:

@@ -63,12 +63,12 @@ class PDController(Controller):
         return _limit(u, self.params.u_max)
 
 
-def _sigmoid(v_half: np.ndarray, x: list[float]) -> np.ndarray:
-    """phi(V x) for the halved input weights v_half = V / 2.
+def _sigmoid(v_half: np.ndarray, x: list[float], out: np.ndarray) -> np.ndarray:
+    """phi(V x) into ``out``, for the halved input weights v_half = V / 2.
 
     The tanh form cannot overflow, unlike 1 / (1 + exp(-V x)) for large negative V x.
     """
-    phi = np.tanh(np.dot(v_half, x))
+    phi = np.tanh(np.dot(v_half, x), out=out)
     phi *= 0.5
     phi += 0.5
     return phi
@@ -100,20 +100,27 @@ class NNController(Controller):
         rng = np.random.default_rng(p.seed)
         self.V1 = rng.uniform(-1.0, 1.0, size=(p.hidden, 16))
         self.V2 = rng.uniform(-1.0, 1.0, size=(p.hidden, 13))
-        self.W1 = np.zeros((p.hidden, 3))
-        self.W2 = np.zeros((p.hidden, 3))
+        n = p.hidden
+        # Both networks share one weight array and one block-diagonal activation array,
+        # [W1; W2] (2n, 3) and [[phi1, 0], [0, phi2]] (2n, 2), so that the update of
+        # eqs. 16-17 is one small matrix product instead of two outer products.
+        self._W = np.zeros((2 * n, 3))
+        self.W1 = self._W[:n]
+        self.W2 = self._W[n:]
+        self._phi = np.zeros((2 * n, 2))
+        self._phi1 = self._phi[:n, 0]
+        self._phi2 = self._phi[n:, 1]
+        self._decay = np.ones((2 * n, 1))
         # Halved copies: phi(x) = 1/2 + 1/2 tanh(x/2) costs one dot product and one tanh.
         self._V1_half = 0.5 * self.V1
         self._V2_half = 0.5 * self.V2
-        self._phi1 = np.zeros(p.hidden)
-        self._phi2 = np.zeros(p.hidden)
         self.xi = [0.0, 0.0, 0.0]
         self.eta = [0.0, 0.0, 0.0]
         self.V1_value = 0.0
 
     def reset(self) -> None:
-        self.W1[:] = 0.0
-        self.W2[:] = 0.0
+        self._W[:] = 0.0
+        self._phi[:] = 0.0
         self.xi = [0.0, 0.0, 0.0]
         self.eta = [0.0, 0.0, 0.0]
         self.V1_value = 0.0
@@ -128,7 +135,7 @@ class NNController(Controller):
         m11, m22, m23, m33, cv1, cv2, cv3, g2, g3, d1, d2, d3 = self.model.control_terms(
             q, dq, dq_d
         )
-        phi1 = _sigmoid(self._V1_half, [*e, *de, *q_d, *dq_d, *ddq_d, 1.0])
+        phi1 = _sigmoid(self._V1_half, [*e, *de, *q_d, *dq_d, *ddq_d, 1.0], self._phi1)
         nn1 = (phi1 @ self.W1).tolist()
         a1 = p.alpha1
         u1 = (
@@ -143,11 +150,10 @@ class NNController(Controller):
             (m23 * ddq_d[1] + m33 * ddq_d[2] + cv3 + d3 + g3 + u1[2]) / km[2],
         )
         eta = [i_d[0] - i[0], i_d[1] - i[1], i_d[2] - i[2]]
-        phi2 = _sigmoid(self._V2_half, [*xi, *eta, *dq, *i, 1.0])
+        phi2 = _sigmoid(self._V2_half, [*xi, *eta, *dq, *i, 1.0], self._phi2)
         nn2 = (phi2 @ self.W2).tolist()
         L, R, K, a2 = mot.L, mot.R, mot.K, p.alpha2
         u = [R[k] * i_d[k] + K[k] * dq_d[k] + nn2[k] + a2 * L[k] * eta[k] for k in range(3)]
-        self._phi1, self._phi2 = phi1, phi2
         self.xi, self.eta = xi, eta
         xi_m_xi = m11 * xi[0] ** 2 + m22 * xi[1] ** 2 + 2.0 * m23 * xi[1] * xi[2] + m33 * xi[2] ** 2
         self.V1_value = 0.5 * (
@@ -164,12 +170,13 @@ class NNController(Controller):
         zeta_norm = math.sqrt(xi_norm**2 + eta[0] ** 2 + eta[1] ** 2 + eta[2] ** 2)
         decay1, gain1 = _exact_decay(p.k2 * xi_norm, h)
         decay2, gain2 = _exact_decay(p.k2 * zeta_norm, h)
-        W1 = self.W1
-        W1 *= decay1
-        W1 += np.outer(self._phi1, [p.k1 * gain1 * v for v in xi])
-        W2 = self.W2
-        W2 *= decay2
-        W2 += np.outer(self._phi2, [p.k1 * gain2 * v for v in eta])
+        n = p.hidden
+        self._decay[:n] = decay1
+        self._decay[n:] = decay2
+        W = self._W
+        W *= self._decay
+        k1 = p.k1
+        W += self._phi @ np.array([[k1 * gain1 * v for v in xi], [k1 * gain2 * v for v in eta]])
 
     @property
     def W1_norm(self) -> float:
@@ -205,8 +212,8 @@ class NNController(Controller):
         k = 2 * size
         self.xi = values[k : k + 3].tolist()
         self.eta = values[k + 3 : k + 6].tolist()
-        self._phi1 = values[k + 6 : k + 6 + n].copy()
-        self._phi2 = values[k + 6 + n : k + 6 + 2 * n].copy()
+        self._phi1[:] = values[k + 6 : k + 6 + n]
+        self._phi2[:] = values[k + 6 + n : k + 6 + 2 * n]
         self.V1_value = float(values[-1])
 
 

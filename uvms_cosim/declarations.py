@@ -110,7 +110,8 @@ def _arm_motor_parameters(prefix: str, arm: ArmParameters, motor: MotorParameter
         *_real(f"{p}Ca", "parameter", "", f"{whose} transverse added-mass coefficient", arm.Ca),
         *_real(f"{p}Cd", "parameter", "", f"{whose} cross-flow drag coefficient", arm.Cd),
         Variable(f"{p}strips", "Integer", "parameter", "",
-                 f"{whose} Gauss-Legendre nodes of the drag integral on link 3", arm.strips),
+                 f"{whose} Gauss-Legendre nodes of link 3's drag where its closed form "
+                 "is ill-conditioned", arm.strips),
         *_real(f"{p}gravity", "parameter", "m/s2", f"{whose} gravitational acceleration",
                arm.gravity),
     ]

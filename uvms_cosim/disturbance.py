@@ -43,6 +43,9 @@ class Disturbances:
         norm = math.hypot(*p.pulse_dir)
         scale = p.pulse_force / norm if norm > 0.0 else 0.0
         self.pulse_vector: tuple[float, float, float] = tuple(scale * d for d in p.pulse_dir)
+        # The last sample, since consecutive steps mostly ask for the same one.
+        self._cached_index = -1
+        self._cached_value = 0.0
 
     def sample_index(self, t: float) -> int:
         """Index of the interaction sample that holds at time t (s)."""
@@ -51,7 +54,12 @@ class Disturbances:
 
     def interaction(self, index: int) -> float:
         """Interaction torque on joint 1 of sample ``index``, N m."""
-        return self.params.w_min + self._span * uniform_sample(self.params.seed, index)
+        if index != self._cached_index:
+            self._cached_value = self.params.w_min + self._span * uniform_sample(
+                self.params.seed, index
+            )
+            self._cached_index = index
+        return self._cached_value
 
     def interaction_at(self, t: float) -> float:
         """Interaction torque on joint 1 at time t, N m."""

@@ -60,9 +60,10 @@ class ArmParameters:
     rho : water density, kg/m^3.
     Ca : transverse added-mass coefficient, dimensionless.
     Cd : cross-flow drag coefficient, dimensionless.
-    strips : Gauss-Legendre nodes for the drag integral along link 3 (links 1 and 2
-        have closed forms). The default 10 is at least as accurate as 20 midpoint
-        strips (median, 95th percentile and worst case over random states).
+    strips : Gauss-Legendre nodes of the drag integral along link 3 where its closed
+        form would be ill-conditioned (the velocity profile's closest approach to zero
+        lies more than four link lengths away, so the speed is nearly affine along
+        the link). Elsewhere the drag of links 2 and 3 is integrated exactly.
     gravity : gravitational acceleration along -z0, m/s^2.
     """
 
@@ -74,7 +75,7 @@ class ArmParameters:
     rho: float = 1025.0
     Ca: float = 1.0
     Cd: float = 1.1
-    strips: int = 10
+    strips: int = 20
     gravity: float = 9.81
 
     def __post_init__(self) -> None:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from .arm import ArmModel
+from .arm import ArmModel, end_effector_position
 from .disturbance import Disturbances
 from .parameters import PlantParameters
 
@@ -165,7 +165,8 @@ class UvmsPlant:
 
     def end_effector(self) -> tuple[float, float, float]:
         """End-effector position in frame 0, m (3)."""
-        return tuple(self.arm.end_effector(self.x[0:3]))
+        arm = self.arm
+        return end_effector_position(self.x[0:3], (arm.l1, arm.l2, arm.l3))
 
     def external_torque(self) -> tuple[float, float, float]:
         """w of eq. 2 at the current time and state, N m (3)."""
