@@ -101,16 +101,17 @@ class NNController(Controller):
         self.V1 = rng.uniform(-1.0, 1.0, size=(p.hidden, 16))
         self.V2 = rng.uniform(-1.0, 1.0, size=(p.hidden, 13))
         n = p.hidden
-        # Both networks share one weight array and one block-diagonal activation array,
-        # [W1; W2] (2n, 3) and [[phi1, 0], [0, phi2]] (2n, 2), so that the update of
-        # eqs. 16-17 is one small matrix product instead of two outer products.
-        self._W = np.zeros((2 * n, 3))
-        self.W1 = self._W[:n]
-        self.W2 = self._W[n:]
+        # W1e = scale1 U1 and W2e = scale2 U2: the decay of eqs. 16-17 is then a scalar
+        # product, and both updates are one small matrix product, [U1; U2] +=
+        # [[phi1, 0], [0, phi2]] @ [[a1 / scale1], [a2 / scale2]].
+        self._U = np.zeros((2 * n, 3))
+        self._U1 = self._U[:n]
+        self._U2 = self._U[n:]
+        self._scale1 = 1.0
+        self._scale2 = 1.0
         self._phi = np.zeros((2 * n, 2))
         self._phi1 = self._phi[:n, 0]
         self._phi2 = self._phi[n:, 1]
-        self._decay = np.ones((2 * n, 1))
         # Halved copies: phi(x) = 1/2 + 1/2 tanh(x/2) costs one dot product and one tanh.
         self._V1_half = 0.5 * self.V1
         self._V2_half = 0.5 * self.V2
@@ -119,7 +120,8 @@ class NNController(Controller):
         self.V1_value = 0.0
 
     def reset(self) -> None:
-        self._W[:] = 0.0
+        self._U[:] = 0.0
+        self._scale1 = self._scale2 = 1.0
         self._phi[:] = 0.0
         self.xi = [0.0, 0.0, 0.0]
         self.eta = [0.0, 0.0, 0.0]
@@ -136,7 +138,9 @@ class NNController(Controller):
             q, dq, dq_d
         )
         phi1 = _sigmoid(self._V1_half, [*e, *de, *q_d, *dq_d, *ddq_d, 1.0], self._phi1)
-        nn1 = (phi1 @ self.W1).tolist()
+        nn1 = (phi1 @ self._U1).tolist()
+        scale = self._scale1
+        nn1 = [scale * nn1[0], scale * nn1[1], scale * nn1[2]]
         a1 = p.alpha1
         u1 = (
             nn1[0] + a1 * m11 * xi[0],
@@ -151,7 +155,9 @@ class NNController(Controller):
         )
         eta = [i_d[0] - i[0], i_d[1] - i[1], i_d[2] - i[2]]
         phi2 = _sigmoid(self._V2_half, [*xi, *eta, *dq, *i, 1.0], self._phi2)
-        nn2 = (phi2 @ self.W2).tolist()
+        nn2 = (phi2 @ self._U2).tolist()
+        scale = self._scale2
+        nn2 = [scale * nn2[0], scale * nn2[1], scale * nn2[2]]
         L, R, K, a2 = mot.L, mot.R, mot.K, p.alpha2
         u = [R[k] * i_d[k] + K[k] * dq_d[k] + nn2[k] + a2 * L[k] * eta[k] for k in range(3)]
         self.xi, self.eta = xi, eta
@@ -170,29 +176,49 @@ class NNController(Controller):
         zeta_norm = math.sqrt(xi_norm**2 + eta[0] ** 2 + eta[1] ** 2 + eta[2] ** 2)
         decay1, gain1 = _exact_decay(p.k2 * xi_norm, h)
         decay2, gain2 = _exact_decay(p.k2 * zeta_norm, h)
-        n = p.hidden
-        self._decay[:n] = decay1
-        self._decay[n:] = decay2
-        W = self._W
-        W *= self._decay
-        k1 = p.k1
-        W += self._phi @ np.array([[k1 * gain1 * v for v in xi], [k1 * gain2 * v for v in eta]])
+        s1 = self._scale1 = self._scale1 * decay1
+        s2 = self._scale2 = self._scale2 * decay2
+        c1, c2 = p.k1 * gain1 / s1, p.k1 * gain2 / s2
+        self._U += self._phi @ np.array([[c1 * v for v in xi], [c2 * v for v in eta]])
+        if s1 < 1e-100 or s2 < 1e-100:
+            self._renormalise()
+
+    def _renormalise(self) -> None:
+        """Fold the scales into U before they underflow (after a long, large error)."""
+        self._U1 *= self._scale1
+        self._U2 *= self._scale2
+        self._scale1 = self._scale2 = 1.0
+
+    @property
+    def W1(self) -> np.ndarray:
+        """The adapted weights W1e, (hidden, 3)."""
+        return self._scale1 * self._U1
+
+    @property
+    def W2(self) -> np.ndarray:
+        """The adapted weights W2e, (hidden, 3)."""
+        return self._scale2 * self._U2
 
     @property
     def W1_norm(self) -> float:
         """Frobenius norm of W1e."""
-        return math.sqrt(float(np.vdot(self.W1, self.W1)))
+        return self._scale1 * math.sqrt(float(np.vdot(self._U1, self._U1)))
 
     @property
     def W2_norm(self) -> float:
         """Frobenius norm of W2e."""
-        return math.sqrt(float(np.vdot(self.W2, self.W2)))
+        return self._scale2 * math.sqrt(float(np.vdot(self._U2, self._U2)))
 
     def get_state(self) -> list[float]:
-        """W1e, W2e (row-major) and the held xi, eta, phi1, phi2, V1."""
+        """U1, U2 (row-major), their scales, and the held xi, eta, phi1, phi2, V1.
+
+        W1e = scale1 U1 and W2e = scale2 U2; both factors are kept so that a restored
+        controller continues bit for bit.
+        """
         return [
-            *self.W1.ravel().tolist(),
-            *self.W2.ravel().tolist(),
+            *self._U.ravel().tolist(),
+            self._scale1,
+            self._scale2,
             *self.xi,
             *self.eta,
             *self._phi1.tolist(),
@@ -202,14 +228,14 @@ class NNController(Controller):
 
     def set_state(self, state: Sequence[float]) -> None:
         n = self.params.hidden
-        size = 3 * n
-        expected = 2 * size + 6 + 2 * n + 1
+        size = 6 * n
+        expected = size + 2 + 6 + 2 * n + 1
         if len(state) != expected:
             raise ValueError(f"NN controller state must have {expected} values, got {len(state)}")
         values = np.asarray(state, dtype=float)
-        self.W1[:] = values[0:size].reshape(n, 3)
-        self.W2[:] = values[size : 2 * size].reshape(n, 3)
-        k = 2 * size
+        self._U[:] = values[0:size].reshape(2 * n, 3)
+        self._scale1, self._scale2 = float(values[size]), float(values[size + 1])
+        k = size + 2
         self.xi = values[k : k + 3].tolist()
         self.eta = values[k + 3 : k + 6].tolist()
         self._phi1[:] = values[k + 6 : k + 6 + n]
