@@ -93,6 +93,7 @@ class ArmParameters:
         _check_non_negative(owner, "gravity", self.gravity)
         if int(self.strips) != self.strips or self.strips < 1:
             raise ValueError(f"{owner}.strips must be an integer >= 1, got {self.strips}")
+        object.__setattr__(self, "strips", int(self.strips))
 
 
 @dataclass(frozen=True)
@@ -167,6 +168,7 @@ class DisturbanceParameters:
             raise ValueError(f"{owner}.pulse_dir must be a non-zero vector, got {self.pulse_dir}")
         if int(self.seed) != self.seed or self.seed < 0:
             raise ValueError(f"{owner}.seed must be an integer >= 0, got {self.seed}")
+        object.__setattr__(self, "seed", int(self.seed))
 
 
 @dataclass(frozen=True)
@@ -255,8 +257,10 @@ class NNParameters:
             _check_non_negative(owner, name, getattr(self, name))
         if int(self.hidden) != self.hidden or self.hidden < 1:
             raise ValueError(f"{owner}.hidden must be an integer >= 1, got {self.hidden}")
+        object.__setattr__(self, "hidden", int(self.hidden))
         if int(self.seed) != self.seed or self.seed < 0:
             raise ValueError(f"{owner}.seed must be an integer >= 0, got {self.seed}")
+        object.__setattr__(self, "seed", int(self.seed))
         _check_u_max(owner, self.u_max)
         _check_positive("nn.model", "Km", self.motor.Km)
 
