@@ -1,0 +1,229 @@
+"""Tracking, effort and energy metrics of a run, from its recorded signals.
+
+Signals are found by role (see ``scenario.ROLES``): ``q``, ``q_d`` (joint angle and
+reference, rad), ``ee``, ``ee_d`` (end-effector position and reference, m), ``u``
+(armature voltages, V) and ``i`` (armature currents, A). A metric whose signals a
+scenario does not have is None.
+
+Definitions (all over the recorded communication points t_0..t_n):
+
+- ``rms_e``, ``max_e``: per joint, RMS and max of |e| with e = q_d - q (rad). RMS
+  values are the root mean square of the n + 1 samples (uniform grid).
+- ``rms_u``, ``peak_u``: per joint, RMS and max of |u_e| (V); ``rms_i``: RMS of the
+  currents (A).
+- ``rms_ee``, ``max_ee``: RMS and max of the end-effector error norm |ee_d - ee| (m).
+- ``energy``: electrical energy delivered to the motors, the integral of u_e . i
+  (J). The master holds u_e constant over each step, so each step contributes
+  u_e(t_k) . (i(t_k) + i(t_k+1)) / 2 h: the held voltage times the trapezoidal
+  mean current, exact for a current linear over the step.
+- ``pulse_peak_e``: max |e| over all joints for pulse_start <= t < pulse_start + 1 s,
+  that is 1.5 s <= t < 2.5 s with the paper's pulse (rad).
+- ``pulse_recovery``: time from the end of the pulse until the error of every joint
+  the pulse disturbed is back within 10 % of its excursion above its pre-pulse
+  envelope (envelope + 0.1 (peak - envelope), the envelope being the max |e| over
+  the 0.5 s before the pulse and the peak that of the ``pulse_peak_e`` window) and
+  stays there for 0.1 s (s). A joint whose peak stays within 1.1 times its envelope
+  was not disturbed and counts 0; the slowest joint counts; None if a joint has
+  not recovered by the end of the run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+PULSE = (1.5, 1.7)
+"""Default end-effector pulse (start, stop), s; the plant's parameters override it."""
+
+PULSE_WINDOW = 1.0
+"""Length of the ``pulse_peak_e`` window from the pulse start, s."""
+
+RECOVERY_FACTOR = 1.1
+RECOVERY_FRACTION = 0.1
+RECOVERY_HOLD = 0.1
+PRE_PULSE = 0.5
+
+UNITS = {
+    "rms_e": "rad", "max_e": "rad", "rms_u": "V", "peak_u": "V", "rms_i": "A",
+    "rms_ee": "m", "max_ee": "m", "energy": "J", "pulse_peak_e": "rad",
+    "pulse_recovery": "s", "wall_time": "s", "steps": "", "realtime_factor": "",
+}
+"""Unit of each metric, for tables."""
+
+ORDER = ("rms_e", "max_e", "rms_ee", "max_ee", "pulse_peak_e", "pulse_recovery", "rms_u",
+         "peak_u", "rms_i", "energy", "steps", "wall_time", "realtime_factor")
+"""Order of the metrics in tables."""
+
+
+def role_matrix(signals: Mapping[str, np.ndarray], role: tuple[str, str] | None,
+                ) -> np.ndarray | None:
+    """(rows, n) array of a role's signal (``instance.base[k]`` or ``instance.base``)."""
+    if role is None:
+        return None
+    inst, base = role
+    name = f"{inst}.{base}"
+    if name in signals:
+        return np.asarray(signals[name], dtype=float)[:, None]
+    cols = []
+    while f"{name}[{len(cols) + 1}]" in signals:
+        cols.append(np.asarray(signals[f"{name}[{len(cols) + 1}]"], dtype=float))
+    return np.column_stack(cols) if cols else None
+
+
+def _rms(x: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(x * x, axis=0))
+
+
+def _floats(x: np.ndarray) -> list[float]:
+    return [float(v) for v in x]
+
+
+def energy(time: np.ndarray, u: np.ndarray, i: np.ndarray) -> float:
+    """Electrical energy, J: sum over steps of u(t_k) . (i(t_k) + i(t_k+1)) / 2 dt.
+
+    Parameters
+    ----------
+    time : (rows,) s. u : (rows, n) V, held over each step. i : (rows, n) A.
+    """
+    if len(time) < 2:
+        return 0.0
+    dt = np.diff(time)
+    power = np.sum(u[:-1] * 0.5 * (i[:-1] + i[1:]), axis=1)
+    return float(np.sum(power * dt))
+
+
+def pulse_recovery(time: np.ndarray, err: np.ndarray, pulse: tuple[float, float]
+                   ) -> float | None:
+    """Recovery time of one joint after the pulse, s (see the module docstring).
+
+    Parameters
+    ----------
+    time : (rows,) s. err : (rows,) |e| of one joint, rad.
+    pulse : (start, stop) of the pulse, s.
+
+    Returns
+    -------
+    float or None
+        0 when the pulse did not lift the error above 1.1 times its pre-pulse
+        envelope; None when the run ends before the error has recovered.
+    """
+    start, stop = pulse
+    before = (time >= start - PRE_PULSE - 1e-12) & (time < start - 1e-12)
+    during = (time >= start - 1e-12) & (time < start + PULSE_WINDOW - 1e-12)
+    if not np.any(before) or not np.any(during) or time[-1] < stop:
+        return None
+    envelope = float(np.max(err[before]))
+    peak = float(np.max(err[during]))
+    if peak <= RECOVERY_FACTOR * envelope:
+        return 0.0
+    band = envelope + RECOVERY_FRACTION * (peak - envelope)
+    after = np.flatnonzero(time >= stop - 1e-12)
+    inside = err[after] <= band
+    k = 0
+    while k < len(after):
+        if not inside[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < len(after) and inside[j + 1]:
+            j += 1
+        t0 = time[after[k]]
+        # Recovered once it stays in the band for RECOVERY_HOLD (or to the run's end).
+        if time[after[j]] - t0 >= RECOVERY_HOLD - 1e-12 or j == len(after) - 1:
+            return max(0.0, float(t0 - stop))
+        k = j + 1
+    return None
+
+
+def compute_metrics(time: np.ndarray, signals: Mapping[str, np.ndarray],
+                    roles: Mapping[str, tuple[str, str]],
+                    pulse: tuple[float, float] = PULSE) -> dict:
+    """The metrics of one run.
+
+    Parameters
+    ----------
+    time : (rows,) communication points, s.
+    signals : "instance.variable" -> (rows,) recorded values.
+    roles : role -> (instance, base name), from ``System.roles``.
+    pulse : (start, stop) of the end-effector pulse, s.
+
+    Returns
+    -------
+    dict
+        The keys of ``docs/interface.md`` and ``peak_u``, ``pulse_recovery``; a
+        metric without its signals is None. Lists hold one value per joint.
+    """
+    time = np.asarray(time, dtype=float)
+    q = role_matrix(signals, roles.get("q"))
+    q_d = role_matrix(signals, roles.get("q_d"))
+    ee = role_matrix(signals, roles.get("ee"))
+    ee_d = role_matrix(signals, roles.get("ee_d"))
+    u = role_matrix(signals, roles.get("u"))
+    i = role_matrix(signals, roles.get("i"))
+    out: dict = dict.fromkeys(("rms_e", "max_e", "rms_u", "peak_u", "rms_i", "rms_ee",
+                               "max_ee", "energy", "pulse_peak_e", "pulse_recovery"))
+    if len(time) == 0:
+        return out
+    if q is not None and q_d is not None:
+        e = q_d - q
+        out["rms_e"] = _floats(_rms(e))
+        out["max_e"] = _floats(np.max(np.abs(e), axis=0))
+        window = (time >= pulse[0] - 1e-12) & (time < pulse[0] + PULSE_WINDOW - 1e-12)
+        if np.any(window) and time[-1] >= pulse[0] + PULSE_WINDOW - 1e-9:
+            out["pulse_peak_e"] = float(np.max(np.abs(e[window])))
+        # Per joint, against each joint's own envelope: the pulse acts on some joints
+        # only, and a large steady error on another joint must not hide it.
+        per_joint = [pulse_recovery(time, np.abs(e[:, k]), pulse) for k in range(e.shape[1])]
+        out["pulse_recovery"] = None if None in per_joint else max(per_joint)
+    if u is not None:
+        out["rms_u"] = _floats(_rms(u))
+        out["peak_u"] = _floats(np.max(np.abs(u), axis=0))
+    if i is not None:
+        out["rms_i"] = _floats(_rms(i))
+    if ee is not None and ee_d is not None:
+        norm = np.linalg.norm(ee_d - ee, axis=1)
+        out["rms_ee"] = float(_rms(norm))
+        out["max_ee"] = float(np.max(norm))
+    if u is not None and i is not None:
+        out["energy"] = energy(time, u, i)
+    return out
+
+
+# --------------------------------------------------------------------------- tables
+def _format(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, list):
+        return ", ".join(_format(v) for v in value)
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        return f"{value:.4g}"
+    return str(value)
+
+
+def metrics_table(runs: Sequence[tuple[str, Mapping]]) -> str:
+    """A markdown table of the metrics of one or more runs, side by side.
+
+    Parameters
+    ----------
+    runs : (label, metrics) pairs; lists are shown as comma-separated per-joint values.
+    """
+    header = "| metric | unit | " + " | ".join(label for label, _ in runs) + " |"
+    rule = "|---|---|" + "---|" * len(runs)
+    lines = [header, rule]
+    keys = [k for k in ORDER if any(k in m for _, m in runs)]
+    for key in keys:
+        cells = [_format(m.get(key)) for _, m in runs]
+        lines.append(f"| {key} | {UNITS.get(key, '')} | " + " | ".join(cells) + " |")
+    partial = [(label, m["partial"]) for label, m in runs if m.get("partial")]
+    for label, p in partial:
+        lines.append("")
+        lines.append(f"{label}: PARTIAL, stopped at t = {p['time']:.6g} s: {p['reason']}")
+    return "\n".join(lines)
