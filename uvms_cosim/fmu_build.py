@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ast
 import shutil
+import subprocess
 import sys
 import tempfile
 import zipfile
@@ -224,4 +225,32 @@ def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None =
     unknown = [n for n in selected if n not in COMPONENTS]
     if unknown:
         raise KeyError(f"unknown FMU(s) {unknown}; known: {list(COMPONENTS)}")
+    if not _builder_has_binaries():
+        return _build_in_subprocess(Path(out_dir), selected, guard)
     return [build_fmu(name, out_dir, guard=guard) for name in selected]
+
+
+def _builder_has_binaries() -> bool:
+    """False when ``pythonfmu`` in this process is a copy embedded in a loaded FMU.
+
+    Each FMU ships pythonfmu's Python files (without its binaries) in its resources
+    folder, which pythonfmu puts first on sys.path when the FMU is instantiated. A
+    process that loaded one of our FMUs before importing pythonfmu itself therefore
+    imports that copy, which cannot build FMUs.
+    """
+    from pythonfmu import FmuBuilder
+
+    return FmuBuilder.has_binary()
+
+
+def _build_in_subprocess(out_dir: Path, names: list[str], guard: bool) -> list[Path]:
+    """Run :func:`build_fmus` in a fresh interpreter, where the installed pythonfmu loads."""
+    code = (
+        "import sys; from pathlib import Path; from uvms_cosim.fmu_build import build_fmus; "
+        "build_fmus(Path(sys.argv[1]), sys.argv[3:], guard=sys.argv[2] == 'guard')"
+    )
+    args = [sys.executable, "-c", code, str(out_dir), "guard" if guard else "no-guard", *names]
+    done = subprocess.run(args, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"building {names} failed:\n{done.stderr.strip()}")
+    return [out_dir / f"{name}.fmu" for name in names]

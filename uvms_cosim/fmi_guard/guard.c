@@ -89,6 +89,20 @@ __attribute__((constructor)) static void guard_on_load(void)
         dlopen(GUARD_LIBPYTHON_PATH, RTLD_NOW | RTLD_GLOBAL);
 }
 
+/* pythonfmu 0.7.0 releases its interpreter state twice at process exit: once by the
+ * static destructor of its shared pointer (run by exit()), then again from its
+ * library destructor (run later by the dynamic loader) on the destroyed pointer, a
+ * double free that aborts the host at random. Releasing it through its own
+ * finalizePythonInterpreter() in an exit handler registered after pythonfmu's
+ * statics, so run before them, leaves both later releases a null pointer. */
+static void (*release_python_state)(void);
+
+static void release_python_state_at_exit(void)
+{
+    if (release_python_state)
+        release_python_state();
+}
+
 /* Loaded on first use, so that a failure can be told through the host's logger. Never
  * closed: unloading it makes pythonfmu finalize the interpreter it started, and numpy
  * cannot be imported again into a re-initialized interpreter. */
@@ -108,6 +122,14 @@ static int load_forward(void)
             FMI2_COSIMULATION_FUNCTIONS(GUARD_RESOLVE)
 #undef GUARD_RESOLVE
             forward_loaded = !load_error[0];
+            *(void **)&release_python_state = dlsym(lib, "finalizePythonInterpreter");
+            Dl_info self;
+            /* The exit handler lives in this library: keep it mapped until exit even
+             * if the host unloads the FMU. */
+            if (forward_loaded && release_python_state
+                && dladdr((void *)&release_python_state_at_exit, &self) && self.dli_fname
+                && dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE))
+                atexit(release_python_state_at_exit);
         }
     }
     pthread_mutex_unlock(&load_lock);
