@@ -63,6 +63,22 @@ def _build_missing(names: Sequence[str], fmu_dir: Path) -> None:
     _builder()(Path(fmu_dir), list(names))
 
 
+def validate_command(fmus: Sequence[str], fmu_dir: Path) -> int:
+    """``uvms-cosim validate``: check FMUs; returns the number of problems (at most 125)."""
+    from . import validate
+
+    try:
+        paths = validate.resolve_fmus(fmus, fmu_dir, _build_missing)
+    except FileNotFoundError as exc:
+        raise CommandError(str(exc)) from None
+    reports = validate.validate_fmus(paths, lambda text: print(text, file=sys.stderr))
+    for report in reports:
+        print(validate.format_report(report))
+        print()
+    print(validate.summary_line(reports))
+    return validate.exit_code(reports)
+
+
 # --------------------------------------------------------------------------- progress
 class Progress:
     """Simulated time, % and real-time factor on stderr.
@@ -442,7 +458,31 @@ def _parser() -> argparse.ArgumentParser:
                        description="Build every built-in FMU.")
     p.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, metavar="DIR",
                    help="output folder (default: build/fmus)")
+    _validate_parser(sub)
+    # These commands live in their own modules, which parse and report for themselves.
+    from .ssp import add_export_ssp_parser
+    from .sweep import add_sweep_parser
+
+    add_export_ssp_parser(sub)
+    add_sweep_parser(sub)
     return parser
+
+
+def _validate_parser(sub) -> None:
+    p = sub.add_parser(
+        "validate", help="check FMUs; the exit code is the number of problems",
+        description="Check FMUs: fmpy's validator, the declaration table (built-in FMUs), "
+                    "FMU state save/restore and serialization, fmi2Reset, and calls the "
+                    "standard forbids (each must return fmi2Error and log why). Each FMU "
+                    "is checked in its own process, so a crash is reported as a problem.",
+        epilog="Exit code: the total number of problems, capped at 125 (0: all passed); "
+               "2 for an FMU argument that does not exist.")
+    p.add_argument("fmus", nargs="*", metavar="FMU",
+                   help="a built-in FMU name or a path to an .fmu (default: the four "
+                        "built-in FMUs)")
+    p.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
+                   help="folder of the built-in FMUs, built there when missing "
+                        "(default: build/fmus)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -451,6 +491,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "build":
             return build_command(args.out)
+        if args.command == "validate":
+            return validate_command(args.fmus, args.fmu_dir)
+        if args.command in ("export-ssp", "sweep"):
+            return args.handler(args)
         if args.command == "compare":
             return compare_command(args.scenarios, args.out, args.overrides,
                                    args.in_process, args.algorithm, args.fmu_dir,
