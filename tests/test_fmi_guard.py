@@ -16,25 +16,18 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2LastSuccessfulTime,
-)
-from fmpy.logging import addLoggerProxy
+from fmpy.fmi2 import FMU2Slave, fmi2LastSuccessfulTime
 
 from uvms_cosim.declarations import Component, Variable
 from uvms_cosim.fmi_guard import FORWARD_SUFFIX, install
+from uvms_cosim.validate import DISCARD, ERROR, FATAL, OK, Log
+from uvms_cosim.validate import call_status as status
 
 pytestmark = pytest.mark.fmi
 
 REPO = Path(__file__).resolve().parents[1]
 GUARD_DIR = REPO / "uvms_cosim" / "fmi_guard"
 HOST_SOURCE = REPO / "tests" / "c_host" / "host.c"
-OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 
 TOY_SOURCE = textwrap.dedent('''
     import numpy as np
@@ -112,25 +105,6 @@ def toy(toy_plain, tmp_path_factory) -> Path:
     return guarded
 
 
-class Log:
-    """fmi2CallbackFunctions whose logger records (instance, status, category, text)."""
-
-    def __init__(self):
-        self.messages: list[tuple[str, int, str, str]] = []
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: None)
-        addLoggerProxy(byref(self.callbacks))  # formats the variadic message
-
-    def _log(self, env, name, status, category, message):
-        self.messages.append((name.decode(), status, (category or b"").decode(),
-                              message.decode()))
-
-    @property
-    def texts(self) -> list[str]:
-        return [m[3] for m in self.messages]
-
-
 def open_fmu(fmu_dir: Path, stage: str = "step", *, guid: str | None = None,
              name: str = "toy", logging_on: bool = False,
              model: str = "Toy") -> tuple[FMU2Slave, Log]:
@@ -146,15 +120,6 @@ def open_fmu(fmu_dir: Path, stage: str = "step", *, guid: str | None = None,
     if stage == "step":
         slave.exitInitializationMode()
     return slave, log
-
-
-def status(call, *args) -> int:
-    """The status of an fmpy call that raises on anything worse than fmi2Warning."""
-    try:
-        call(*args)
-    except FMICallException as e:
-        return e.status
-    return OK
 
 
 def errors(log: Log) -> list[str]:
@@ -622,82 +587,22 @@ REAL_FMUS = ("UvmsArm", "JointTrajectory", "NNController", "PDController")
 
 
 @pytest.fixture(scope="module")
-def real_fmus(tmp_path_factory) -> dict[str, Path]:
-    """The project's FMUs as ``uvms_cosim.fmu_build`` builds them, unzipped."""
-    pytest.importorskip("uvms_cosim.fmu_build")
+def real_fmus(fmus, tmp_path_factory) -> dict[str, Path]:
+    """The project's FMUs as ``uvms_cosim.fmu_build`` builds them (guarded), unzipped."""
+    from conftest import GUARD, build_in_child
+
     out = tmp_path_factory.mktemp("real_fmus")
-    # Built in a child: once an FMU has run in this process, "pythonfmu" names the copy
-    # embedded in that FMU's resources, which has no binaries to pack.
-    subprocess.run([sys.executable, "-c", "import sys; from pathlib import Path; "
-                    "from uvms_cosim.fmu_build import build_fmus; build_fmus(Path(sys.argv[1]))",
-                    str(out)], check=True, capture_output=True, timeout=900)
+    built = fmus if GUARD else build_in_child(out / "fmus", guard=True)
     unzipped = {}
     for name in REAL_FMUS:
         unzipped[name] = out / name
-        with zipfile.ZipFile(out / f"{name}.fmu") as z:
+        with zipfile.ZipFile(built[name]) as z:
             z.extractall(unzipped[name])
     return unzipped
 
 
-def _first(component: Component, causality: str, type_: str = "Real") -> tuple[int, str]:
-    return next((k, v.name) for k, v in enumerate(component.variables)
-                if v.causality == causality and v.type == type_)
-
-
-def check_project_fmu(fmu: Path, name: str) -> None:
-    """The bad-call matrix on one project FMU, in one instance reset between cases."""
-    from uvms_cosim.declarations import COMPONENTS
-
-    component = COMPONENTS[name]
-    n = len(component.variables)
-    out_vr, out_name = _first(component, "output")
-    par_vr, par_name = _first(component, "parameter")
-    cases = [
-        ("instantiated", lambda s: s.doStep(0.0, 0.01),
-         "fmi2DoStep is not allowed in state instantiated; it is allowed in: stepComplete"),
-        ("step", lambda s: s.doStep(0.0, 0.0),
-         "fmi2DoStep: communicationStepSize must be finite and > 0, got 0"),
-        ("step", lambda s: s.doStep(1.0, 0.01),
-         f"fmi2DoStep: currentCommunicationPoint 1 is not the current time 0 of instance "
-         f"'{name}' (the start time, advanced by each completed step)"),
-        ("step", lambda s: s.setReal([out_vr], [1.0]),
-         f"fmi2SetReal: '{out_name}' (value reference {out_vr}) is an output; only inputs "
-         "(from instantiation until fmi2Terminate) and parameters (before "
-         "fmi2ExitInitializationMode) can be set"),
-        ("step", lambda s: s.setReal([par_vr], [1.0]),
-         f"fmi2SetReal: '{par_name}' (value reference {par_vr}) is a fixed parameter; it can "
-         "be set only in states instantiated and initializationMode, not in stepComplete"),
-        ("step", lambda s: s.setReal([n], [1.0]),
-         f"fmi2SetReal: unknown value reference {n}; this FMU has value references 0 to "
-         f"{n - 1}"),
-        ("initialization", lambda s: s.setReal([par_vr], [float("nan")]),
-         f"fmi2SetReal: value nan for '{par_name}' (value reference {par_vr}) is not finite; "
-         "only finite Real values are accepted"),
-    ]
-    if any(v.causality == "input" for v in component.variables):
-        in_vr, in_name = _first(component, "input")
-        cases.append(("step", lambda s: s.setReal([in_vr], [float("inf")]),
-                      f"fmi2SetReal: value inf for '{in_name}' (value reference {in_vr}) is "
-                      "not finite; only finite Real values are accepted"))
-    log = Log()
-    slave = FMU2Slave(guid="0", unzipDirectory=str(fmu), modelIdentifier=name,
-                      instanceName=name)
-    try:
-        slave.instantiate(callbacks=log.callbacks)
-    except Exception:
-        pass
-    assert log.texts[-1].startswith(f"fmi2Instantiate: instance '{name}': fmuGUID '0' "
-                                    "does not match")
-    slave, log = open_fmu(fmu, "instantiated", name=name, model=name)
-    for stage, call, message in cases:
-        slave.reset()
-        if stage != "instantiated":
-            slave.setupExperiment(startTime=0.0)
-            slave.enterInitializationMode()
-        if stage == "step":
-            slave.exitInitializationMode()
-        assert status(call, slave) == ERROR, message
-        assert errors(log)[-1] == message
+# The bad-call matrix of the project's FMUs is uvms_cosim.validate's (tests/test_validate.py
+# checks its exact messages).
 
 
 CHILD = """
@@ -706,24 +611,13 @@ from pathlib import Path
 checks = runpy.run_path(sys.argv[1])
 checks[sys.argv[2]](*[Path(a) if "/" in a else a for a in sys.argv[3:]])
 sys.stdout.flush()
-os._exit(0)  # see test_bad_calls_on_project_fmus
+os._exit(0)  # no interpreter shutdown with the FMU's Python objects still alive
 """
 
 
 def in_child(function: str, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", CHILD, __file__, function, *args],
                           capture_output=True, text=True, timeout=600)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", REAL_FMUS)
-def test_bad_calls_on_project_fmus(real_fmus, name):
-    # In a child process, which exits without freeing: with pythonfmu 0.7.0 these slaves
-    # crash on a second fmi2Instantiate and on fmi2FreeInstance after fmi2Reset, also
-    # without the guard (pythonfmu's findClass releases the module's dict).
-    assert (real_fmus[name] / "binaries" / "linux64" / f"{name}{FORWARD_SUFFIX}.so").is_file()
-    done = in_child("check_project_fmu", str(real_fmus[name]), name)
-    assert done.returncode == 0, done.stderr
 
 
 def print_fmpy_run(fmu: Path, model: str, settings: str, outputs: str, step: str) -> None:

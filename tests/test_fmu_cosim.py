@@ -24,22 +24,15 @@ from fmpy.validation import validate_fmu
 from uvms_cosim import __version__, closed_loop, components
 from uvms_cosim.declarations import COMPONENTS
 from uvms_cosim.fmu import model_description, readme, reference
-from uvms_cosim.fmu_build import FMUS_DIR, build_fmu, build_fmus, embedded_modules
+from uvms_cosim.fmu_build import FMUS_DIR, embedded_modules
+from uvms_cosim.validate import EXERCISE_PARAMETERS
 
 pytestmark = pytest.mark.fmi
 
 NAMES = list(COMPONENTS)
 GUARD = os.environ.get("UVMS_COSIM_NO_GUARD") != "1"
-"""Build with the FMI guard layer when it exists (set UVMS_COSIM_NO_GUARD=1 to test
-pythonfmu's bare binary)."""
+"""As in conftest.py, which builds the session's ``fmus`` with it."""
 H = 1e-3
-
-
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> dict[str, Path]:
-    """Every FMU, built once."""
-    out = tmp_path_factory.mktemp("fmus")
-    return {p.stem: p for p in build_fmus(out, guard=GUARD)}
 
 
 @pytest.fixture(scope="session")
@@ -103,12 +96,7 @@ def _run(inst: Instance, name: str, k0: int, k1: int) -> np.ndarray:
 
 # Parameters that make the short runs below exercise every part of the state: the
 # pulse of the plant falls inside the window, the interaction torque changes often.
-TEST_PARAMETERS = {
-    "UvmsArm": {"pulse_start": 0.03, "pulse_stop": 0.05, "w_period": 0.002, "seed": 11},
-    "JointTrajectory": {"omega[1]": 3.0},
-    "NNController": {"seed": 5, "hidden": 8},
-    "PDController": {"lambda1": 250.0},
-}
+TEST_PARAMETERS = EXERCISE_PARAMETERS
 
 
 # ---------------------------------------------------------------- model description
@@ -200,7 +188,13 @@ def test_fmus_embed_only_what_the_slave_needs(fmus):
 
 
 def test_rebuild_is_byte_identical_except_model_description(fmus, tmp_path):
-    again = build_fmu("PDController", tmp_path, guard=GUARD)
+    # In a child, for the reason given in conftest.build_in_child.
+    subprocess.run([sys.executable, "-c", "import sys; from pathlib import Path; "
+                    "from uvms_cosim.fmu_build import build_fmu; "
+                    "build_fmu('PDController', Path(sys.argv[1]), guard=sys.argv[2] == '1')",
+                    str(tmp_path), "1" if GUARD else "0"], check=True, capture_output=True,
+                   timeout=600)
+    again = tmp_path / "PDController.fmu"
     guids = [read_model_description(str(p)).guid.encode() for p in (fmus["PDController"], again)]
     assert guids[0] != guids[1]  # pythonfmu draws a new GUID per build
     with zipfile.ZipFile(fmus["PDController"]) as a, zipfile.ZipFile(again) as b:

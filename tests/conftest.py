@@ -1,0 +1,36 @@
+"""Fixtures shared by the FMU test files."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+GUARD = os.environ.get("UVMS_COSIM_NO_GUARD") != "1"
+"""Build with the FMI guard layer when it exists (set UVMS_COSIM_NO_GUARD=1 to test
+pythonfmu's bare binary)."""
+
+_BUILD = ("import sys; from pathlib import Path; from uvms_cosim.fmu_build import build_fmus; "
+          "build_fmus(Path(sys.argv[1]), guard=sys.argv[2] == '1')")
+
+
+def build_in_child(out: Path, guard: bool = GUARD) -> dict[str, Path]:
+    """Build every FMU into ``out`` in a child process; {model name: .fmu path}.
+
+    In a child, because once an FMU has run in a process, "pythonfmu" there names the
+    copy embedded in that FMU's resources, which has no binaries to pack.
+    """
+    from uvms_cosim.declarations import COMPONENTS
+
+    subprocess.run([sys.executable, "-c", _BUILD, str(out), "1" if guard else "0"],
+                   check=True, capture_output=True, timeout=900)
+    return {name: Path(out) / f"{name}.fmu" for name in COMPONENTS}
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    """Every FMU, built once per session."""
+    return build_in_child(tmp_path_factory.mktemp("fmus"))
