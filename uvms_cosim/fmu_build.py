@@ -22,7 +22,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from .declarations import COMPONENTS, Component
@@ -48,6 +48,18 @@ def slave_module(name: str) -> Path:
     get the first one's class.
     """
     return FMUS_DIR / name / f"{name.lower()}_slave.py"
+
+
+def fmu_folders(root: Path | None = None, names: Iterable[str] | None = None
+                ) -> Iterator[tuple[str, Path]]:
+    """(name, folder) of the per-FMU folders ``<root>/<Name>``, created if missing.
+
+    ``root`` defaults to the repository's ``fmus`` folder, ``names`` to every FMU.
+    """
+    for name in COMPONENTS if names is None else names:
+        folder = Path(FMUS_DIR if root is None else root) / name
+        folder.mkdir(parents=True, exist_ok=True)
+        yield name, folder
 
 
 def embedded_modules(entry: str = SLAVE_ENTRY) -> list[str]:

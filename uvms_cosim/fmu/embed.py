@@ -11,6 +11,18 @@ never as ``uvms_cosim``, because
   under any name.
 
 Only the standard library is used here: nothing else is importable yet.
+
+Each slave module starts with two statements that work around pythonfmu 0.7.0,
+which re-executes the slave module's code in the module's namespace at every
+instantiation:
+
+- ``globals().setdefault("_NAMESPACE_REFS", []).append(globals())``: after that
+  re-execution pythonfmu releases a reference to the namespace that it never took
+  (a Py_DECREF of the borrowed ``PyModule_GetDict`` result); one reference taken
+  per run keeps the namespace alive under the live slaves;
+- ``if "_slaves" not in globals():`` around the loading: the folder the module was
+  first imported from may be gone by a later instantiation (hosts delete extracted
+  FMUs), so the package is loaded only the first time.
 """
 
 from __future__ import annotations

@@ -116,14 +116,11 @@ def write_readmes(root: Path | None = None, names: Iterable[str] | None = None) 
     -------
     The paths written.
     """
-    if root is None:
-        from ..fmu_build import FMUS_DIR
+    from ..fmu_build import fmu_folders
 
-        root = FMUS_DIR
     out = []
-    for name in COMPONENTS if names is None else names:
-        path = Path(root) / name / "readme.md"
-        path.parent.mkdir(parents=True, exist_ok=True)
+    for name, folder in fmu_folders(root, names):
+        path = folder / "readme.md"
         path.write_text(readme_text(name), encoding="utf-8")
         out.append(path)
     return out

@@ -142,14 +142,10 @@ def write_references(root: Path | None = None, names: Iterable[str] | None = Non
     -------
     The paths written.
     """
-    if root is None:
-        from ..fmu_build import FMUS_DIR
+    from ..fmu_build import fmu_folders
 
-        root = FMUS_DIR
     written = []
-    for name in COMPONENTS if names is None else names:
-        folder = Path(root) / name
-        folder.mkdir(parents=True, exist_ok=True)
+    for name, folder in fmu_folders(root, names):
         in_names, table = input_table(name)
         if in_names:
             write_csv(folder / f"{name}_in.csv", in_names, table)
