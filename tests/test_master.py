@@ -184,3 +184,24 @@ def test_toy_fmu_rejecting_a_parameter_reports_its_own_message(tmp_path, toy_fmu
         run(system)
     assert str(info.value) == ("b (FirstOrder): initialization failed: tau must be > 0 s, "
                                "got -1.0 (fmi2ExitInitializationMode returned fatal)")
+
+
+@pytest.mark.fmi
+def test_an_instance_that_returned_fatal_is_not_called_again(tmp_path, toy_fmu, monkeypatch):
+    # FMI 2.0: after fmi2Fatal no function of the instance may be called, not even
+    # fmi2FreeInstance; pythonfmu has then already released the slave's objects.
+    from uvms_cosim import master
+    from uvms_cosim.master import InitializationError
+
+    freed = []
+    original = master._Instance.free
+
+    def free(self, terminate):
+        freed.append(self.name)
+        original(self, terminate)
+
+    monkeypatch.setattr(master._Instance, "free", free)
+    system = _system(_scenario(tmp_path, toy_fmu), ["b.tau=-1"])
+    with pytest.raises(InitializationError, match="returned fatal"):
+        run(system)
+    assert freed == ["a"]

@@ -414,8 +414,13 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
         raise InitializationError(_failure(instances, current, exc, log,
                                            "loading the FMU failed")) from None
     finally:
+        # FMI 2.0 allows no further call to an instance that returned fmi2Fatal, not
+        # even fmi2FreeInstance (pythonfmu, for one, has then already released the
+        # instance's Python objects, and freeing it again corrupts the host's heap):
+        # such an instance is left allocated.
+        fatal = {m.instance for m in log if m.status == "Fatal"}
         for inst in reversed(order):
-            if inst in instances:
+            if inst in instances and inst not in fatal:
                 instances[inst].free(terminate=True)
         shutil.rmtree(work, ignore_errors=True)
 
