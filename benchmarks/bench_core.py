@@ -26,14 +26,20 @@ TARGET_US = 100.0
 PHASES = ("plant step", "NN output", "NN weight step", "recording", "reference")
 
 
-def time_simulate(controller_type, stop: float, step: float, repeats: int) -> float:
-    """Best wall time of ``simulate`` over ``repeats`` runs, s."""
+def time_simulate(controller_type, stop: float, step: float, repeats: int,
+                  plant_type=UvmsPlant, clock=time.perf_counter) -> float:
+    """Best time of ``simulate`` over ``repeats`` runs, s.
+
+    ``plant_type`` and ``controller_type`` are called without arguments to make fresh
+    components for each run; ``clock`` is the timer (wall by default; pass
+    ``time.process_time`` for CPU time, steadier on a shared machine).
+    """
     best = float("inf")
     for _ in range(repeats):
-        plant, trajectory, controller = UvmsPlant(), SinusoidalTrajectory(), controller_type()
-        t0 = time.perf_counter()
+        plant, trajectory, controller = plant_type(), SinusoidalTrajectory(), controller_type()
+        t0 = clock()
         simulate(plant, trajectory, controller, 0.0, stop, step)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 

@@ -18,13 +18,14 @@ Underwater terms (strip theory, ``docs/model.md``):
 * drag: 1/2 rho Cd (2 r_i) |v_n| v_n per unit length on the normal velocity. On link 2
   the normal velocity is s w with a fixed w, so its integral is closed; on link 3 it
   is a + b s with a, b in the plane normal to the link, and the integrals of
-  |a + b s| s^k have closed forms too (see ``_speed_moments``), with a
+  |a + b s| s^k have closed forms too (see ``ArmModel._drag``), with a
   Gauss-Legendre rule of ``strips`` nodes where those would be ill-conditioned.
 """
 
 from __future__ import annotations
 
 import math
+from math import asinh, cos, sin, sqrt
 
 import numpy as np
 
@@ -91,6 +92,12 @@ class ArmModel:
         self._w3 = [float(0.5 * l3 * w) for w in weights]
         self._nodes3 = list(zip(self._s3, self._w3))
         self._has_drag = hydro and (kd[1] > 0.0 or kd[2] > 0.0)
+        # The hot path's constants, unpacked at once (the products keep the order of
+        # the original expressions, so the results are unchanged bit for bit).
+        self._cfg = (l2, l3, m3, ma3_total, i3_trans, i1_axial, i2_axial, i3_axial,
+                     self._p2, self._x1, self._b, self._a0, self._a1,
+                     self._g * self._wet3 * 0.5, self._g * (0.5 * self._wet2 + self._wet3))
+        self._drag_cfg = (l2, self._kd2, self._kd3, l3)
 
     # ------------------------------------------------------------------ scalar core
     def _configuration_terms(self, q2: float, q3: float):
@@ -102,106 +109,117 @@ class ArmModel:
         entries of M, its nonzero partials a2 = dM11/dq2, a3 = dM11/dq3,
         d22 = dM22/dq3, d23 = dM23/dq3, and g = (0, g2, g3).
         """
-        c2, s2 = math.cos(q2), math.sin(q2)
-        c3, s3 = math.cos(q3), math.sin(q3)
-        c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
-        l2, l3 = self.l2, self.l3
-        m3, ma3, i3t = self._m3, self._ma3, self._i3t
+        # One unpack of a tuple costs less than a dozen attribute loads.
+        (l2, l3, m3, ma3, i3t, i1a, i2a, i3a, p2, x1, bb, a0, a1,
+         g3_k, g2_k) = self._cfg
+        c2, s2 = cos(q2), sin(q2)
+        c3, s3 = cos(q3), sin(q3)
+        c23, s23 = cos(q2 + q3), sin(q2 + q3)
         rho3 = l2 * c2 + 0.5 * l3 * c23  # horizontal radius of link 3's centre
         l2c2 = l2 * c2
         l3c23 = l3 * c23
         m11 = (
-            self._i1a
-            + self._p2 * c2 * c2
-            + self._i2a * s2 * s2
+            i1a
+            + p2 * c2 * c2
+            + i2a * s2 * s2
             + m3 * rho3 * rho3
             + i3t * c23 * c23
-            + self._i3a * s23 * s23
+            + i3a * s23 * s23
             + ma3 * (l2c2 * l2c2 + l2c2 * l3c23 + l3c23 * l3c23 / 3.0)
         )
-        xx = self._x1 * c3
-        bb = self._b
-        m22 = self._a0 + self._a1 * c3 * c3 + bb + 2.0 * xx
+        xx = x1 * c3
+        m22 = a0 + a1 * c3 * c3 + bb + 2.0 * xx
         m23 = bb + xx
         # Partials: d(c2)/dq2 = -s2, d(c23)/dq2 = d(c23)/dq3 = -s23.
         a3 = (
             -m3 * rho3 * l3 * s23
-            + 2.0 * (self._i3a - i3t) * s23 * c23
+            + 2.0 * (i3a - i3t) * s23 * c23
             - ma3 * l3 * s23 * (l2c2 + 2.0 * l3c23 / 3.0)
         )
         a2 = (
             a3
-            + 2.0 * (self._i2a - self._p2) * s2 * c2
+            + 2.0 * (i2a - p2) * s2 * c2
             - 2.0 * m3 * rho3 * l2 * s2
             - ma3 * l2 * s2 * (2.0 * l2c2 + l3c23)
         )
-        d23 = -self._x1 * s3
-        d22 = -2.0 * self._a1 * c3 * s3 + 2.0 * d23
-        g3 = self._g * self._wet3 * 0.5 * l3c23
-        g2 = self._g * (0.5 * self._wet2 + self._wet3) * l2c2 + g3
+        d23 = -x1 * s3
+        d22 = -2.0 * a1 * c3 * s3 + 2.0 * d23
+        # g3_k, g2_k are the leading constant factors, multiplied first as before.
+        g3 = g3_k * l3c23
+        g2 = g2_k * l2c2 + g3
         return c2, c3, c23, m11, m22, m23, bb, a2, a3, d22, d23, g2, g3
 
     def _drag(self, c2: float, c3: float, c23: float, dq1: float, dq2: float, dq3: float):
-        """D(q, dq) dq as three floats (opposes the motion)."""
-        l2 = self.l2
+        """D(q, dq) dq as three floats (opposes the motion).
+
+        Link 3 needs J_k = integral over [0, l3] of |a + b s| s^k ds, k = 0, 1, 2. With
+        |a + b s|^2 = B ((s - s0)^2 + h^2), s0 = -a.b / B, h = |a x b| / B, they have
+        closed forms in u = s - s0 built on the antiderivatives of S = sqrt(u^2 + h^2),
+        u S and u^2 S. Those are used whenever s0 lies within a few link lengths,
+        where they are well conditioned; farther away the speed is nearly affine
+        along the link and the Gauss-Legendre rule of ``strips`` nodes is accurate,
+        while the closed forms would cancel. Everything is inlined: this runs four
+        times per RK4 step.
+        """
+        l2, kd2, kd3, length = self._drag_cfg
         # Link 2: v_n(s) = s (dq1 c2, dq2) in the (out-of-plane, in-plane normal) basis.
         wt = dq1 * c2
-        k2 = self._kd2 * math.sqrt(wt * wt + dq2 * dq2)
-        d1 = k2 * wt * c2
-        d2 = k2 * dq2
-        d3 = 0.0
+        k2 = kd2 * sqrt(wt * wt + dq2 * dq2)
         # Link 3: v(s) = a + b s in the (out-of-plane, in-plane normal) basis, with
         # a = (l2 c2 dq1, l2 c3 dq2) and b = (c23 dq1, dq2 + dq3).
-        at, an = l2 * c2 * dq1, l2 * c3 * dq2
+        l2c2 = l2 * c2
+        at, an = l2c2 * dq1, l2 * c3 * dq2
         bt, bn = c23 * dq1, dq2 + dq3
-        j0, j1, j2 = self._speed_moments(at, an, bt, bn)
-        # The integrals of |v| v and |v| v s, then their projections on the joints.
-        i0t, i1t = at * j0 + bt * j1, at * j1 + bt * j2
-        i0n, i1n = an * j0 + bn * j1, an * j1 + bn * j2
-        k3 = self._kd3
-        d1 += k3 * (l2 * c2 * i0t + c23 * i1t)
-        d2 += k3 * (l2 * c3 * i0n + i1n)
-        d3 += k3 * i1n
-        return d1, d2, d3
-
-    def _speed_moments(self, at: float, an: float, bt: float, bn: float):
-        """J_k = integral over [0, l3] of |a + b s| s^k ds for k = 0, 1, 2.
-
-        With |a + b s|^2 = B ((s - s0)^2 + h^2), s0 = -a.b / B, h = |a x b| / B, the
-        integrals have closed forms in u = s - s0. They are used whenever s0 lies
-        within a few link lengths, where they are well conditioned; farther away the
-        speed is nearly affine along the link and the Gauss-Legendre rule of
-        ``strips`` nodes is accurate, while the closed forms would cancel.
-        """
-        length = self.l3
         big_b = bt * bt + bn * bn
         aa = at * at + an * an
         if big_b <= 1e-24 * (aa + 1e-300):
-            speed = math.sqrt(aa)  # v is constant along the link
-            return speed * length, speed * length**2 / 2.0, speed * length**3 / 3.0
-        s0 = -(at * bt + an * bn) / big_b
-        if abs(s0) > 4.0 * length:
-            j0 = j1 = j2 = 0.0
-            for s, w in self._nodes3:
-                vt = at + bt * s
-                vn = an + bn * s
-                sp = w * math.sqrt(vt * vt + vn * vn)
-                j0 += sp
-                j1 += sp * s
-                j2 += sp * s * s
-            return j0, j1, j2
-        cross = at * bn - an * bt
-        h2 = cross * cross / (big_b * big_b)
-        u0, u1 = -s0, length - s0
-        f0a, f1a, f2a = _sqrt_moments(u0, h2)
-        f0b, f1b, f2b = _sqrt_moments(u1, h2)
-        d0, d1, d2 = f0b - f0a, f1b - f1a, f2b - f2a
-        root_b = math.sqrt(big_b)
-        return (
-            root_b * d0,
-            root_b * (d1 + s0 * d0),
-            root_b * (d2 + 2.0 * s0 * d1 + s0 * s0 * d0),
-        )
+            speed = sqrt(aa)  # v is constant along the link
+            j0, j1, j2 = speed * length, speed * length**2 / 2.0, speed * length**3 / 3.0
+        else:
+            s0 = -(at * bt + an * bn) / big_b
+            if abs(s0) > 4.0 * length:
+                j0, j1, j2 = self._gauss_moments(at, an, bt, bn)
+            else:
+                cross = at * bn - an * bt
+                h2 = cross * cross / (big_b * big_b)
+                # The antiderivatives at u = -s0 and at u = length - s0; h2 asinh(u / h)
+                # -> 0 as h -> 0, and below the threshold it is under 1e-30 u^2.
+                u = -s0
+                root = sqrt(u * u + h2)
+                log_term = h2 * asinh(u / sqrt(h2)) if h2 > 1e-30 * (u * u + 1e-300) else 0.0
+                f0a = 0.5 * (u * root + log_term)
+                cube = root * root * root
+                f1a, f2a = cube / 3.0, 0.25 * (u * cube - h2 * f0a)
+                u = length - s0
+                root = sqrt(u * u + h2)
+                log_term = h2 * asinh(u / sqrt(h2)) if h2 > 1e-30 * (u * u + 1e-300) else 0.0
+                f0b = 0.5 * (u * root + log_term)
+                cube = root * root * root
+                f1b, f2b = cube / 3.0, 0.25 * (u * cube - h2 * f0b)
+                e0, e1, e2 = f0b - f0a, f1b - f1a, f2b - f2a
+                root_b = sqrt(big_b)
+                j0 = root_b * e0
+                j1 = root_b * (e1 + s0 * e0)
+                j2 = root_b * (e2 + 2.0 * s0 * e1 + s0 * s0 * e0)
+        # The integrals of |v| v and |v| v s, then their projections on the joints.
+        i0t, i1t = at * j0 + bt * j1, at * j1 + bt * j2
+        i0n, i1n = an * j0 + bn * j1, an * j1 + bn * j2
+        d1 = k2 * wt * c2 + kd3 * (l2c2 * i0t + c23 * i1t)
+        d2 = k2 * dq2 + kd3 * (l2 * c3 * i0n + i1n)
+        d3 = 0.0 + kd3 * i1n
+        return d1, d2, d3
+
+    def _gauss_moments(self, at: float, an: float, bt: float, bn: float):
+        """The moments J_0, J_1, J_2 of :meth:`_drag` by the Gauss-Legendre rule."""
+        j0 = j1 = j2 = 0.0
+        for s, w in self._nodes3:
+            vt = at + bt * s
+            vn = an + bn * s
+            sp = w * sqrt(vt * vt + vn * vn)
+            j0 += sp
+            j1 += sp * s
+            j2 += sp * s * s
+        return j0, j1, j2
 
     def terms(self, q1: float, q2: float, q3: float, dq1: float, dq2: float, dq3: float):
         """All of eq. 2's state-dependent terms as floats, for the integrator.
@@ -343,23 +361,13 @@ class ArmModel:
         return np.array([r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det])
 
 
-def _sqrt_moments(u: float, h2: float) -> tuple[float, float, float]:
-    """Antiderivatives of S, u S and u^2 S at u, where S = sqrt(u^2 + h2)."""
-    root = math.sqrt(u * u + h2)
-    # h2 asinh(u / h) -> 0 as h -> 0; below the threshold it is under 1e-30 u^2.
-    log_term = h2 * math.asinh(u / math.sqrt(h2)) if h2 > 1e-30 * (u * u + 1e-300) else 0.0
-    f0 = 0.5 * (u * root + log_term)
-    cube = root * root * root
-    return f0, cube / 3.0, 0.25 * (u * cube - h2 * f0)
-
-
 def end_effector_position(q, lengths) -> tuple[float, float, float]:
     """End-effector position of the RRR arm for joint angles q (rad) and lengths (m)."""
-    q1, q2, q3 = (float(v) for v in q)
+    q1, q2, q3 = q  # math.cos and math.sin take numpy scalars as they are
     l1, l2, l3 = lengths
-    radius = l2 * math.cos(q2) + l3 * math.cos(q2 + q3)
+    radius = l2 * cos(q2) + l3 * cos(q2 + q3)
     return (
-        math.cos(q1) * radius,
-        math.sin(q1) * radius,
-        l1 + l2 * math.sin(q2) + l3 * math.sin(q2 + q3),
+        cos(q1) * radius,
+        sin(q1) * radius,
+        l1 + l2 * sin(q2) + l3 * sin(q2 + q3),
     )

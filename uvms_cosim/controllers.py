@@ -63,14 +63,17 @@ class PDController(Controller):
         return _limit(u, self.params.u_max)
 
 
-def _sigmoid(v_half: np.ndarray, x: list[float], out: np.ndarray) -> np.ndarray:
+def _sigmoid(v_half: np.ndarray, x: np.ndarray, out: np.ndarray, half: np.ndarray
+             ) -> np.ndarray:
     """phi(V x) into ``out``, for the halved input weights v_half = V / 2.
 
     The tanh form cannot overflow, unlike 1 / (1 + exp(-V x)) for large negative V x.
+    ``half`` is an array of 0.5 the size of ``out``: a ufunc with an array operand
+    skips the per-call conversion of a Python float.
     """
     phi = np.tanh(np.dot(v_half, x), out=out)
-    phi *= 0.5
-    phi += 0.5
+    np.multiply(phi, half, out=phi)
+    np.add(phi, half, out=phi)
     return phi
 
 
@@ -115,6 +118,18 @@ class NNController(Controller):
         # Halved copies: phi(x) = 1/2 + 1/2 tanh(x/2) costs one dot product and one tanh.
         self._V1_half = 0.5 * self.V1
         self._V2_half = 0.5 * self.V2
+        self._half = np.full(n, 0.5)
+        # Input buffers of the networks: filling one by slice assignment and passing
+        # the array costs less than np.dot converting a Python list.
+        self._X1 = np.empty(16)
+        self._X2 = np.empty(13)
+        # Coefficients of the weight step, [[c1 xi], [c2 eta]], and its product.
+        self._A = np.empty((2, 3))
+        self._A_flat = self._A.reshape(6)
+        self._dU = np.empty((2 * n, 3))
+        mot = p.motor
+        self._consts = (p.alpha, p.alpha1, *mot.Km, *mot.R, *mot.K, *mot.L,
+                        *(p.alpha2 * v for v in mot.L), p.u_max)
         self.xi = [0.0, 0.0, 0.0]
         self.eta = [0.0, 0.0, 0.0]
         self.V1_value = 0.0
@@ -128,58 +143,66 @@ class NNController(Controller):
         self.V1_value = 0.0
 
     def output(self, q, dq, i, q_d, dq_d, ddq_d) -> list[float]:
-        p = self.params
-        mot = p.motor
-        alpha = p.alpha
-        e = [q_d[0] - q[0], q_d[1] - q[1], q_d[2] - q[2]]
-        de = [dq_d[0] - dq[0], dq_d[1] - dq[1], dq_d[2] - dq[2]]
-        xi = [de[0] + alpha * e[0], de[1] + alpha * e[1], de[2] + alpha * e[2]]
+        (alpha, a1, km1, km2, km3, r1, r2, r3, k1, k2, k3, l1, l2, l3,
+         a2l1, a2l2, a2l3, u_max) = self._consts
+        q1, q2, q3 = q
+        dq1, dq2, dq3 = dq
+        i1, i2, i3 = i
+        qd1, qd2, qd3 = q_d
+        dqd1, dqd2, dqd3 = dq_d
+        ddqd1, ddqd2, ddqd3 = ddq_d
+        e1, e2, e3 = qd1 - q1, qd2 - q2, qd3 - q3
+        de1, de2, de3 = dqd1 - dq1, dqd2 - dq2, dqd3 - dq3
+        xi1, xi2, xi3 = de1 + alpha * e1, de2 + alpha * e2, de3 + alpha * e3
         m11, m22, m23, m33, cv1, cv2, cv3, g2, g3, d1, d2, d3 = self.model.control_terms(
             q, dq, dq_d
         )
-        phi1 = _sigmoid(self._V1_half, [*e, *de, *q_d, *dq_d, *ddq_d, 1.0], self._phi1)
-        nn1 = (phi1 @ self._U1).tolist()
+        x1 = self._X1
+        x1[:] = (e1, e2, e3, de1, de2, de3, qd1, qd2, qd3, dqd1, dqd2, dqd3,
+                 ddqd1, ddqd2, ddqd3, 1.0)
+        phi1 = _sigmoid(self._V1_half, x1, self._phi1, self._half)
+        n1, n2, n3 = np.dot(phi1, self._U1).tolist()
         scale = self._scale1
-        nn1 = [scale * nn1[0], scale * nn1[1], scale * nn1[2]]
-        a1 = p.alpha1
-        u1 = (
-            nn1[0] + a1 * m11 * xi[0],
-            nn1[1] + a1 * (m22 * xi[1] + m23 * xi[2]),
-            nn1[2] + a1 * (m23 * xi[1] + m33 * xi[2]),
-        )
-        km = mot.Km
-        i_d = (
-            (m11 * ddq_d[0] + cv1 + d1 + u1[0]) / km[0],
-            (m22 * ddq_d[1] + m23 * ddq_d[2] + cv2 + d2 + g2 + u1[1]) / km[1],
-            (m23 * ddq_d[1] + m33 * ddq_d[2] + cv3 + d3 + g3 + u1[2]) / km[2],
-        )
-        eta = [i_d[0] - i[0], i_d[1] - i[1], i_d[2] - i[2]]
-        phi2 = _sigmoid(self._V2_half, [*xi, *eta, *dq, *i, 1.0], self._phi2)
-        nn2 = (phi2 @ self._U2).tolist()
+        u11 = scale * n1 + a1 * m11 * xi1
+        u12 = scale * n2 + a1 * (m22 * xi2 + m23 * xi3)
+        u13 = scale * n3 + a1 * (m23 * xi2 + m33 * xi3)
+        id1 = (m11 * ddqd1 + cv1 + d1 + u11) / km1
+        id2 = (m22 * ddqd2 + m23 * ddqd3 + cv2 + d2 + g2 + u12) / km2
+        id3 = (m23 * ddqd2 + m33 * ddqd3 + cv3 + d3 + g3 + u13) / km3
+        eta1, eta2, eta3 = id1 - i1, id2 - i2, id3 - i3
+        x2 = self._X2
+        x2[:] = (xi1, xi2, xi3, eta1, eta2, eta3, dq1, dq2, dq3, i1, i2, i3, 1.0)
+        phi2 = _sigmoid(self._V2_half, x2, self._phi2, self._half)
+        n1, n2, n3 = np.dot(phi2, self._U2).tolist()
         scale = self._scale2
-        nn2 = [scale * nn2[0], scale * nn2[1], scale * nn2[2]]
-        L, R, K, a2 = mot.L, mot.R, mot.K, p.alpha2
-        u = [R[k] * i_d[k] + K[k] * dq_d[k] + nn2[k] + a2 * L[k] * eta[k] for k in range(3)]
-        self.xi, self.eta = xi, eta
-        xi_m_xi = m11 * xi[0] ** 2 + m22 * xi[1] ** 2 + 2.0 * m23 * xi[1] * xi[2] + m33 * xi[2] ** 2
+        u = [
+            r1 * id1 + k1 * dqd1 + scale * n1 + a2l1 * eta1,
+            r2 * id2 + k2 * dqd2 + scale * n2 + a2l2 * eta2,
+            r3 * id3 + k3 * dqd3 + scale * n3 + a2l3 * eta3,
+        ]
+        self.xi, self.eta = [xi1, xi2, xi3], [eta1, eta2, eta3]
+        xi_m_xi = m11 * xi1**2 + m22 * xi2**2 + 2.0 * m23 * xi2 * xi3 + m33 * xi3**2
         self.V1_value = 0.5 * (
-            e[0] ** 2 + e[1] ** 2 + e[2] ** 2
+            e1**2 + e2**2 + e3**2
             + xi_m_xi
-            + L[0] * eta[0] ** 2 + L[1] * eta[1] ** 2 + L[2] * eta[2] ** 2
+            + l1 * eta1**2 + l2 * eta2**2 + l3 * eta3**2
         )
-        return _limit(u, p.u_max)
+        return _limit(u, u_max)
 
     def step(self, h: float) -> None:
         p = self.params
-        xi, eta = self.xi, self.eta
-        xi_norm = math.sqrt(xi[0] ** 2 + xi[1] ** 2 + xi[2] ** 2)
-        zeta_norm = math.sqrt(xi_norm**2 + eta[0] ** 2 + eta[1] ** 2 + eta[2] ** 2)
+        xi1, xi2, xi3 = self.xi
+        eta1, eta2, eta3 = self.eta
+        xi_norm = math.sqrt(xi1**2 + xi2**2 + xi3**2)
+        zeta_norm = math.sqrt(xi_norm**2 + eta1**2 + eta2**2 + eta3**2)
         decay1, gain1 = _exact_decay(p.k2 * xi_norm, h)
         decay2, gain2 = _exact_decay(p.k2 * zeta_norm, h)
         s1 = self._scale1 = self._scale1 * decay1
         s2 = self._scale2 = self._scale2 * decay2
         c1, c2 = p.k1 * gain1 / s1, p.k1 * gain2 / s2
-        self._U += self._phi @ np.array([[c1 * v for v in xi], [c2 * v for v in eta]])
+        self._A_flat[:] = (c1 * xi1, c1 * xi2, c1 * xi3, c2 * eta1, c2 * eta2, c2 * eta3)
+        # U += phi @ A, without temporaries.
+        np.add(self._U, np.dot(self._phi, self._A, out=self._dU), out=self._U)
         if s1 < 1e-100 or s2 < 1e-100:
             self._renormalise()
 

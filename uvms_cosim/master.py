@@ -38,7 +38,8 @@ Initialization
 Per step the master makes one get and one set call per connection group (all
 connections of one type from FMU A to FMU B, value references resolved once into
 ctypes arrays that double as the exchange buffer), one get per FMU and type for
-recording into preallocated numpy arrays, and one doStep per FMU.
+recording (into consecutive slices of one ctypes array per type, copied once per
+step into a preallocated numpy array), and one doStep per FMU.
 """
 
 from __future__ import annotations
@@ -196,6 +197,16 @@ _C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.
 
 def _vr_array(vrs: list[int]):
     return (ctypes.c_uint * len(vrs))(*vrs)
+
+
+def fmi_calls(fmu) -> dict[str, Callable]:
+    """The FMI functions of a loaded fmpy ``FMU2Slave`` that the loop calls per step.
+
+    Keys "getReal", "setReal", "doStep"; each takes the C arguments (component,
+    ctypes arrays, counts) and raises fmpy's ``FMICallException`` on a status above
+    fmi2Warning.
+    """
+    return {"getReal": fmu.fmi2GetReal, "setReal": fmu.fmi2SetReal, "doStep": fmu.fmi2DoStep}
 
 
 _LOG_SINK: list[list[LogMessage]] = [[]]
@@ -397,10 +408,10 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
         except Exception as exc:
             raise InitializationError(_failure(instances, current, exc, log, stage)) from None
 
-        recorders, arrays = _recorders(system, instances, n + 1)
+        recorders, copies, arrays = _recorders(system, instances, n + 1)
         steppers = [(instances[i].fmu.fmi2DoStep, instances[i].fmu.component, i)
                     for i in order]
-        rows, done, partial = _loop(groups, recorders, steppers, exp.start, h, n,
+        rows, done, partial = _loop(groups, recorders, copies, steppers, exp.start, h, n,
                                     algorithm == "jacobi", progress, instances, log)
         wall = _time.perf_counter() - wall0
         data = np.empty((rows, len(system.record)))
@@ -470,27 +481,41 @@ def _propagate(groups: list[tuple]) -> str:
 
 
 def _recorders(system: System, instances: Mapping[str, _Instance], rows: int):
-    """One (get, component, vrs, n, buffer, view, array, instance) per FMU and type."""
+    """The recording plan: ``(recorders, copies, arrays)``.
+
+    recorders : one (get, component, vrs, n, buffer, instance) per FMU and type.
+    copies : (view, array) pairs; after the gets, ``array[k] = view`` for each. The
+        buffers of one type are consecutive slices of one ctypes array, so a step
+        costs one copy per type, not one per FMU.
+    arrays : (columns of the result, array) for assembling the result.
+    """
     by_key: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
     for j, (inst, var) in enumerate(system.record):
         v = system.models[inst].variables[var]
         vrs, cols = by_key.setdefault((inst, v.type), ([], []))
         vrs.append(v.vr)
         cols.append(j)
-    recorders, arrays = [], []
-    for (inst, kind), (vrs, cols) in by_key.items():
-        if kind not in _C_TYPES:
+    recorders, copies, arrays = [], [], []
+    for kind, ctype in _C_TYPES.items():
+        keys = [key for key in by_key if key[1] == kind]
+        if not keys:
             continue
-        buf = (_C_TYPES[kind] * len(vrs))()
-        arr = np.zeros((rows, len(vrs)))
-        recorders.append((instances[inst].getter(kind), instances[inst].fmu.component,
-                          _vr_array(vrs), len(vrs), buf, np.ctypeslib.as_array(buf), arr,
-                          inst))
-        arrays.append((np.array(cols), arr))
-    return recorders, arrays
+        total = sum(len(by_key[key][0]) for key in keys)
+        whole = (ctype * total)()
+        arr = np.zeros((rows, total))
+        offset = 0
+        for inst, _ in keys:
+            vrs, _cols = by_key[(inst, kind)]
+            buf = (ctype * len(vrs)).from_buffer(whole, offset * ctypes.sizeof(ctype))
+            recorders.append((instances[inst].getter(kind), instances[inst].fmu.component,
+                              _vr_array(vrs), len(vrs), buf, inst))
+            offset += len(vrs)
+        copies.append((np.ctypeslib.as_array(whole), arr))
+        arrays.append((np.array([j for key in keys for j in by_key[key][1]]), arr))
+    return recorders, copies, arrays
 
 
-def _loop(groups, recorders, steppers, start: float, h: float, n: int, jacobi: bool,
+def _loop(groups, recorders, copies, steppers, start: float, h: float, n: int, jacobi: bool,
           progress, instances, log) -> tuple[int, int, dict | None]:
     """The communication loop. Returns (rows recorded, steps done, partial or None)."""
     stride = max(1, n // 200)
@@ -506,8 +531,9 @@ def _loop(groups, recorders, steppers, start: float, h: float, n: int, jacobi: b
                 for get, sc, svr, nv, buf, _set, _dc, _dvr, src, _dst in groups:  # noqa: B007
                     get(sc, svr, nv, buf)
                 phase = "record"
-                for get, c, vr, nv, buf, view, arr, inst in recorders:  # noqa: B007
+                for get, c, vr, nv, buf, inst in recorders:  # noqa: B007
                     get(c, vr, nv, buf)
+                for view, arr in copies:
                     arr[k] = view
                 phase = "set"
                 for _get, _sc, _svr, nv, buf, set_, dc, dvr, _src, dst in groups:  # noqa: B007
@@ -518,8 +544,9 @@ def _loop(groups, recorders, steppers, start: float, h: float, n: int, jacobi: b
                     get(sc, svr, nv, buf)
                     set_(dc, dvr, nv, buf)
                 phase = "record"
-                for get, c, vr, nv, buf, view, arr, inst in recorders:  # noqa: B007
+                for get, c, vr, nv, buf, inst in recorders:  # noqa: B007
                     get(c, vr, nv, buf)
+                for view, arr in copies:
                     arr[k] = view
             rows = k + 1
             if k == n:

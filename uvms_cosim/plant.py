@@ -45,6 +45,8 @@ class UvmsPlant:
         self._K = mp.K
         self._Km = mp.Km
         self._b = p.arm.b
+        # Km, b, R, K, L per joint, unpacked at once in the derivative.
+        self._motor = (*mp.Km, *p.arm.b, *mp.R, *mp.K, *mp.L)
         self.time = 0.0
         self.x: list[float] = []
         self.reset()
@@ -74,17 +76,16 @@ class UvmsPlant:
             d1, d2, d3 = arm._drag(c2, c3, c23, dq1, dq2, dq3)
         else:
             d1 = d2 = d3 = 0.0
-        Km, b = self._Km, self._b
-        r1 = Km[0] * i1 - h1 - d1 - b[0] * dq1 - w1
-        r2 = Km[1] * i2 - h2 - g2 - d2 - b[1] * dq2
-        r3 = Km[2] * i3 - h3 - g3 - d3 - b[2] * dq3
+        km1, km2, km3, b1, b2, b3, r1_, r2_, r3_, k1, k2, k3, l1, l2, l3 = self._motor
+        r1 = km1 * i1 - h1 - d1 - b1 * dq1 - w1
+        r2 = km2 * i2 - h2 - g2 - d2 - b2 * dq2
+        r3 = km3 * i3 - h3 - g3 - d3 - b3 * dq3
         if force is not None:
             t1, t2, t3 = self._jacobian_transpose_times(q1, q2, q3, force)
             r1 += t1
             r2 += t2
             r3 += t3
         det = m22 * m33 - m23 * m23
-        L, R, K = self._L, self._R, self._K
         return [
             dq1,
             dq2,
@@ -92,9 +93,9 @@ class UvmsPlant:
             r1 / m11,
             (m33 * r2 - m23 * r3) / det,
             (m22 * r3 - m23 * r2) / det,
-            (u[0] - R[0] * i1 - K[0] * dq1) / L[0],
-            (u[1] - R[1] * i2 - K[1] * dq2) / L[1],
-            (u[2] - R[2] * i3 - K[2] * dq3) / L[2],
+            (u[0] - r1_ * i1 - k1 * dq1) / l1,
+            (u[1] - r2_ * i2 - k2 * dq2) / l2,
+            (u[2] - r3_ * i3 - k3 * dq3) / l3,
         ]
 
     def _jacobian_transpose_times(self, q1: float, q2: float, q3: float, f) -> tuple:
@@ -113,16 +114,32 @@ class UvmsPlant:
         )
 
     def _rk4(self, x: list[float], h: float, u, w1: float, force) -> list[float]:
+        # Written out per state: list comprehensions over zip() cost more than the
+        # arithmetic on 9 elements, and this runs once per internal step.
         f = self.derivative
-        k1 = f(x, u, w1, force)
+        x0, x1, x2, x3, x4, x5, x6, x7, x8 = x
+        a0, a1, a2, a3, a4, a5, a6, a7, a8 = f(x, u, w1, force)
         hh = 0.5 * h
-        k2 = f([a + hh * b for a, b in zip(x, k1)], u, w1, force)
-        k3 = f([a + hh * b for a, b in zip(x, k2)], u, w1, force)
-        k4 = f([a + h * b for a, b in zip(x, k3)], u, w1, force)
+        b0, b1, b2, b3, b4, b5, b6, b7, b8 = f(
+            [x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4 + hh * a4,
+             x5 + hh * a5, x6 + hh * a6, x7 + hh * a7, x8 + hh * a8], u, w1, force)
+        c0, c1, c2, c3, c4, c5, c6, c7, c8 = f(
+            [x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4 + hh * b4,
+             x5 + hh * b5, x6 + hh * b6, x7 + hh * b7, x8 + hh * b8], u, w1, force)
+        d0, d1, d2, d3, d4, d5, d6, d7, d8 = f(
+            [x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x4 + h * c4,
+             x5 + h * c5, x6 + h * c6, x7 + h * c7, x8 + h * c8], u, w1, force)
         h6 = h / 6.0
         return [
-            a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-            for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)
+            x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0),
+            x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+            x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2),
+            x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+            x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4),
+            x5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+            x6 + h6 * (a6 + 2.0 * (b6 + c6) + d6),
+            x7 + h6 * (a7 + 2.0 * (b7 + c7) + d7),
+            x8 + h6 * (a8 + 2.0 * (b8 + c8) + d8),
         ]
 
     def step(self, t: float, h: float, u_e) -> None:
@@ -132,18 +149,21 @@ class UvmsPlant:
         u = (float(u_e[0]), float(u_e[1]), float(u_e[2]))
         t_end = t + h
         dist = self.disturbances
-        edges = [t, *dist.breakpoints(t, t_end), t_end]
+        inner = dist.breakpoints(t, t_end)
+        edges = [t, *inner, t_end] if inner else (t, t_end)
         x = self.x
         max_step = self.params.max_step
         pulse = dist.pulse_vector
-        for ta, tb in zip(edges[:-1], edges[1:]):
+        rk4 = self._rk4
+        for j in range(len(edges) - 1):
+            ta, tb = edges[j], edges[j + 1]
             mid = 0.5 * (ta + tb)
             w1 = dist.interaction_at(mid)
             force = pulse if dist.pulse_active(mid) else None
             n = max(1, math.ceil((tb - ta) / max_step - 1e-9))
             hs = (tb - ta) / n
             for _ in range(n):
-                x = self._rk4(x, hs, u, w1, force)
+                x = rk4(x, hs, u, w1, force)
         self.x = x
         self.time = t_end
 

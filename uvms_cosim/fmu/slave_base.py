@@ -23,6 +23,7 @@ with ``json`` (floats round-trip exactly through their repr).
 
 from __future__ import annotations
 
+import itertools
 from typing import Any, ClassVar
 
 from pythonfmu import (
@@ -47,6 +48,13 @@ _PYTHONFMU_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
+def _as_slice(vrs: list[int]) -> slice | None:
+    """slice(a, b) if ``vrs`` is a, a + 1, ..., b - 1 (and not empty), else None."""
+    if vrs and list(vrs) == list(range(vrs[0], vrs[0] + len(vrs))):
+        return slice(vrs[0], vrs[0] + len(vrs))
+    return None
+
+
 class ComponentSlave(Fmi2Slave):
     """An FMU over one core component of ``declarations.COMPONENTS``.
 
@@ -62,6 +70,10 @@ class ComponentSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        # With logging on, pythonfmu's C++ layer calls _get_log_queue after every FMI
+        # call. A C-level callable that returns the same list (pythonfmu only appends
+        # to it and empties it, never rebinds it) spares a Python frame per call.
+        self._get_log_queue = itertools.repeat(self.log_queue).__next__
         decl: Component = COMPONENTS[self.component_name]
         self.decl = decl
         self.modelName = decl.name
@@ -87,6 +99,10 @@ class ComponentSlave(Fmi2Slave):
                           for t, vrs in self._of_type.items()}
         self._param_vrs = [vr for vr, v in enumerate(variables) if v.causality == "parameter"]
         self._output_vrs = [self.index[name] for name in self.OUTPUTS]
+        # The per-step calls test against these directly (see get_real, set_real).
+        self._real_vrs = self._of_type["Real"]
+        self._real_inputs = self._inputs & self._real_vrs
+        self._output_slice = _as_slice(self._output_vrs)
         self._feedthrough = decl.direct_feedthrough
 
         self._start_time = 0.0
@@ -149,10 +165,14 @@ class ComponentSlave(Fmi2Slave):
         return core if core is not None else self._build_core()
 
     def _refresh(self) -> None:
-        out = self._compute_outputs(self._ensure_core())
+        core = self._core
+        out = self._compute_outputs(core if core is not None else self._build_core())
         values = self._values
-        for vr, value in zip(self._output_vrs, out):
-            values[vr] = value
+        if self._output_slice is not None:
+            values[self._output_slice] = out  # one C-level copy (len(out) == len(OUTPUTS))
+        else:
+            for vr, value in zip(self._output_vrs, out):
+                values[vr] = value
         self._stale = False
 
     # ------------------------------------------------------------------ FMI calls
@@ -209,7 +229,13 @@ class ComponentSlave(Fmi2Slave):
             values[vr] = value
 
     def get_real(self, vrs: list[int]) -> list[float]:
-        return self._get(vrs, "Real")
+        # Called several times per step: _get inlined, the same checks.
+        if not self._real_vrs.issuperset(vrs):
+            self._check(vrs, self._real_vrs, "get as Real")
+        if self._stale and not self._outputs.isdisjoint(vrs):
+            self._refresh()
+        values = self._values
+        return [values[vr] for vr in vrs]
 
     def get_integer(self, vrs: list[int]) -> list[int]:
         return self._get(vrs, "Integer")
@@ -222,6 +248,15 @@ class ComponentSlave(Fmi2Slave):
         return []
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
+        if self._real_inputs.issuperset(vrs):
+            # Inputs only, the per-step case: what _set does for them, without the
+            # parameter handling.
+            if self._feedthrough:
+                self._stale = True
+            store = self._values
+            for vr, value in zip(vrs, values):
+                store[vr] = float(value)
+            return
         self._set(vrs, [float(v) for v in values], "Real")
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
@@ -283,13 +318,16 @@ class PlantSlave(ComponentSlave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._u_vrs = [self.index[f"u_e[{k}]"] for k in (1, 2, 3)]
+        self._u_slice = _as_slice(self._u_vrs)
 
     def _compute_outputs(self, plant) -> list[float]:
         return [*plant.x, *plant.end_effector(), *plant.external_torque()]
 
     def _advance(self, plant, t: float, h: float) -> None:
         values = self._values
-        plant.step(t, h, [values[vr] for vr in self._u_vrs])
+        u_slice = self._u_slice
+        plant.step(t, h, values[u_slice] if u_slice is not None
+                   else [values[vr] for vr in self._u_vrs])
 
     def _restart_core(self, plant) -> None:
         plant.reset(self._start_time)
@@ -331,6 +369,13 @@ class ControllerSlave(ComponentSlave):
             [index[f"{s}[{k}]"] for k in (1, 2, 3)] if f"{s}[1]" in index else None
             for s in self.SIGNALS
         ]
+        # Slices where a signal's value references are consecutive (they are in the
+        # declaration table): one list slice per argument instead of a comprehension.
+        self._signal_slices = [None if vrs is None else _as_slice(vrs)
+                               for vrs in self._signal_vrs]
+        if any(s is None for s, vrs in zip(self._signal_slices, self._signal_vrs)
+               if vrs is not None):
+            self._signal_slices = None
 
     def _extra_outputs(self, controller) -> tuple[float, ...]:
         """Outputs after u_e, in ``OUTPUTS`` order."""
@@ -338,8 +383,12 @@ class ControllerSlave(ComponentSlave):
 
     def _compute_outputs(self, controller) -> list[float]:
         values = self._values
-        args = [_ZERO3 if vrs is None else [values[vr] for vr in vrs]
-                for vrs in self._signal_vrs]
+        slices = self._signal_slices
+        if slices is not None:
+            args = [_ZERO3 if s is None else values[s] for s in slices]
+        else:
+            args = [_ZERO3 if vrs is None else [values[vr] for vr in vrs]
+                    for vrs in self._signal_vrs]
         u = controller.output(*args)
         return [*u, *self._extra_outputs(controller)]
 
