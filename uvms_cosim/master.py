@@ -44,6 +44,7 @@ step into a preallocated numpy array), and one doStep per FMU.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import shutil
 import tempfile
@@ -353,8 +354,6 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
     AlgebraicLoopError
         If the connections form a loop of direct feedthrough.
     """
-    from fmpy import extract
-
     exp = system.experiment
     algorithm = algorithm or exp.algorithm
     order = exchange_order(system.models, system.connections)
@@ -363,20 +362,15 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
     log: list[LogMessage] = []
     _LOG_SINK[0] = log
     instances: dict[str, _Instance] = {}
-    work = Path(tempfile.mkdtemp(prefix="uvms-cosim-fmus-"))
     wall0 = _time.perf_counter()
     current = ""
     try:
-        unzipped: dict[Path, str] = {}
         for inst in order:
             model = system.models[inst]
             current = inst
             if model.path is None:
                 raise InitializationError(f"{inst} ({model.model_name}): no FMU file")
-            if model.path not in unzipped:
-                target = work / f"{len(unzipped)}-{model.path.stem}"
-                unzipped[model.path] = extract(str(model.path), unzipdir=str(target))
-            instances[inst] = _Instance(inst, model, unzipped[model.path])
+            instances[inst] = _Instance(inst, model, _extracted(model.path))
         stage = "instantiation failed"
         try:
             for inst in order:
@@ -433,7 +427,32 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
         for inst in reversed(order):
             if inst in instances and inst not in fatal:
                 instances[inst].free(terminate=True)
-        shutil.rmtree(work, ignore_errors=True)
+
+
+_EXTRACTED: dict[tuple[str, int, int], str] = {}
+_EXTRACT_ROOT: list[Path] = []
+
+
+def _extracted(path: Path) -> str:
+    """The folder of FMU ``path`` unzipped, once per process and version of the file.
+
+    Later runs in the same process (a sweep's worker, ``compare``) reuse it: a
+    pythonfmu FMU imports its Python modules once per process from the folder it was
+    first loaded from, so a fresh folder per run would only cost the unzipping and a
+    re-import of the FMU's embedded package. The folders go when the process exits.
+    """
+    from fmpy import extract
+
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key not in _EXTRACTED:
+        if not _EXTRACT_ROOT:
+            root = Path(tempfile.mkdtemp(prefix="uvms-cosim-fmus-"))
+            atexit.register(shutil.rmtree, root, True)
+            _EXTRACT_ROOT.append(root)
+        target = _EXTRACT_ROOT[0] / f"{len(_EXTRACTED)}-{path.stem}"
+        _EXTRACTED[key] = extract(str(path), unzipdir=str(target))
+    return _EXTRACTED[key]
 
 
 def _connection_groups(system: System, instances: Mapping[str, _Instance],
