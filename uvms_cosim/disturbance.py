@@ -24,8 +24,12 @@ def _splitmix64(x: int) -> int:
 
 def uniform_sample(seed: int, index: int) -> float:
     """The index-th sample of the stream ``seed``, uniform in [0, 1)."""
-    key = (_splitmix64(int(seed)) + int(index)) & _MASK64
-    return (_splitmix64(key) >> 11) * (1.0 / (1 << 53))
+    return _stream_sample(_splitmix64(int(seed)), index)
+
+
+def _stream_sample(stream: int, index: int) -> float:
+    """:func:`uniform_sample` for the hashed seed ``stream = _splitmix64(seed)``."""
+    return (_splitmix64((stream + int(index)) & _MASK64) >> 11) * (1.0 / (1 << 53))
 
 
 class Disturbances:
@@ -43,6 +47,7 @@ class Disturbances:
         norm = math.hypot(*p.pulse_dir)
         scale = p.pulse_force / norm if norm > 0.0 else 0.0
         self.pulse_vector: tuple[float, float, float] = tuple(scale * d for d in p.pulse_dir)
+        self._stream = _splitmix64(int(p.seed))
         # The last sample, since consecutive steps mostly ask for the same one.
         self._cached_index = -1
         self._cached_value = 0.0
@@ -55,8 +60,8 @@ class Disturbances:
     def interaction(self, index: int) -> float:
         """Interaction torque on joint 1 of sample ``index``, N m."""
         if index != self._cached_index:
-            self._cached_value = self.params.w_min + self._span * uniform_sample(
-                self.params.seed, index
+            self._cached_value = self.params.w_min + self._span * _stream_sample(
+                self._stream, index
             )
             self._cached_index = index
         return self._cached_value
