@@ -302,20 +302,26 @@ def _is_number(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-def _check_keys(file, entry: str, table: Mapping, allowed: Sequence[str]) -> None:
+def check_keys(file, entry: str, table: Mapping, allowed: Sequence[str],
+               error: type[ValueError] | None = None) -> None:
+    """Raise ``error(file, entry.key, ...)`` for a key of ``table`` not in ``allowed``.
+
+    The message suggests the closest allowed key. ``error`` defaults to
+    :class:`ScenarioError`; other TOML readers (sweep files) pass their own.
+    """
     for key in table:
         if key not in allowed:
             hint = difflib.get_close_matches(str(key), allowed, n=1)
             extra = f" (did you mean '{hint[0]}'?)" if hint else ""
             where = f"{entry}.{key}" if entry else str(key)
-            raise ScenarioError(file, where, f"unknown entry{extra}; expected one of "
-                                + ", ".join(allowed))
+            raise (error or ScenarioError)(
+                file, where, f"unknown entry{extra}; expected one of " + ", ".join(allowed))
 
 
 def _experiment(file, table: object) -> Experiment:
     if not isinstance(table, dict):
         raise ScenarioError(file, "experiment", "expected a table with start, stop and step")
-    _check_keys(file, "experiment", table, _EXPERIMENT_KEYS)
+    check_keys(file, "experiment", table, _EXPERIMENT_KEYS)
     start = table.get("start", 0.0)
     if not _is_number(start) or not math.isfinite(start):
         raise ScenarioError(file, "experiment.start", f"expected a number (s), got {start!r}")
@@ -347,7 +353,7 @@ def _component(file, path: Path, instance: str, table: object) -> ComponentSpec:
                             "letters, digits, '_' or '-' (no '.')")
     if not isinstance(table, dict):
         raise ScenarioError(file, entry, "expected a table with an 'fmu' entry")
-    _check_keys(file, entry, table, _COMPONENT_KEYS)
+    check_keys(file, entry, table, _COMPONENT_KEYS)
     fmu = table.get("fmu")
     if not isinstance(fmu, str) or not fmu:
         raise ScenarioError(file, f"{entry}.fmu", "missing; expected a built-in FMU name ("
@@ -406,7 +412,7 @@ def load_scenario(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(file, None, f"invalid TOML: {exc}") from None
-    _check_keys(file, "", data, _TOP_KEYS)
+    check_keys(file, "", data, _TOP_KEYS)
     name = data.get("name", path.stem)
     description = data.get("description", "")
     if not isinstance(name, str) or not name:
@@ -435,7 +441,7 @@ def load_scenario(path: str | Path) -> Scenario:
     metrics = data.get("metrics", {})
     if not isinstance(metrics, dict):
         raise ScenarioError(file, "metrics", "expected a table of role = \"instance.variable\"")
-    _check_keys(file, "metrics", metrics, ROLES)
+    check_keys(file, "metrics", metrics, ROLES)
     for role, target in metrics.items():
         if not isinstance(target, str):
             raise ScenarioError(file, f"metrics.{role}",

@@ -68,6 +68,7 @@ from .scenario import (
     Scenario,
     ScenarioError,
     builtin_model_info,
+    check_keys,
     load_models,
     load_scenario,
     parse_override,
@@ -242,14 +243,6 @@ def _is_number(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-def _check_keys(file, entry: str, table: Mapping, allowed: Sequence[str]) -> None:
-    for key in table:
-        if key not in allowed:
-            where = f"{entry}.{key}" if entry else str(key)
-            raise SweepError(file, where, "unknown entry; expected one of "
-                             + ", ".join(allowed))
-
-
 def _target(file, entry: str, text: object) -> str:
     if not isinstance(text, str) or "." not in text or "=" in text:
         raise SweepError(file, entry, f"expected \"instance.variable\", got {text!r}")
@@ -295,7 +288,7 @@ def _scenarios(file, folder: Path, raw: object) -> tuple[ScenarioEntry, ...]:
         fixed: tuple[str, ...] = ()
         grid: dict[str, tuple[Value, ...]] = {}
         if isinstance(item, dict):
-            _check_keys(file, entry, item, _SCENARIO_KEYS)
+            check_keys(file, entry, item, _SCENARIO_KEYS, SweepError)
             name = item.get("file")
             fixed = _fixed(file, f"{entry}.set", item.get("set", {}))
             grid = _grid(file, f"{entry}.grid", item.get("grid", {}))
@@ -313,7 +306,7 @@ def _scenarios(file, folder: Path, raw: object) -> tuple[ScenarioEntry, ...]:
 def _seeds(file, raw: object) -> tuple[tuple[str, ...], tuple[int, ...]]:
     if not isinstance(raw, dict):
         raise SweepError(file, "seeds", "expected a table with count (and first) or values")
-    _check_keys(file, "seeds", raw, _SEED_KEYS)
+    check_keys(file, "seeds", raw, _SEED_KEYS, SweepError)
     if "target" in raw and "targets" in raw:
         raise SweepError(file, "seeds", "give either target or targets")
     targets = raw.get("targets", [raw.get("target", "plant.seed")])
@@ -350,7 +343,7 @@ def _perturbations(file, raw: object) -> tuple[Perturbation, ...]:
         entry = f"perturb #{k}"
         if not isinstance(item, dict):
             raise SweepError(file, entry, "expected a table")
-        _check_keys(file, entry, item, _PERTURB_KEYS)
+        check_keys(file, entry, item, _PERTURB_KEYS, SweepError)
         targets = item.get("targets")
         if not isinstance(targets, list) or not targets:
             raise SweepError(file, f"{entry}.targets", "expected a non-empty list of "
@@ -379,7 +372,7 @@ def _perturbations(file, raw: object) -> tuple[Perturbation, ...]:
 def _experiment(file, raw: object) -> dict[str, float]:
     if not isinstance(raw, dict):
         raise SweepError(file, "experiment", "expected a table of start, stop, step")
-    _check_keys(file, "experiment", raw, _EXPERIMENT_KEYS)
+    check_keys(file, "experiment", raw, _EXPERIMENT_KEYS, SweepError)
     for k, v in raw.items():
         if not _is_number(v) or not math.isfinite(v):
             raise SweepError(file, f"experiment.{k}", f"expected a number (s), got {v!r}")
@@ -402,7 +395,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         raise SweepError(file, None, "no such sweep file") from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(file, None, f"invalid TOML: {exc}") from None
-    _check_keys(file, "", data, _TOP_KEYS)
+    check_keys(file, "", data, _TOP_KEYS, SweepError)
     name = data.get("name", path.stem)
     description = data.get("description", "")
     if not isinstance(name, str) or not name or not isinstance(description, str):
