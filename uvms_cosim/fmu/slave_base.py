@@ -24,6 +24,7 @@ with ``json`` (floats round-trip exactly through their repr).
 from __future__ import annotations
 
 import itertools
+from operator import itemgetter
 from typing import Any, ClassVar
 
 from pythonfmu import (
@@ -46,6 +47,8 @@ STATE_FORMAT = 1
 
 _PYTHONFMU_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _ZERO3 = (0.0, 0.0, 0.0)
+_PLANS_KEPT = 64
+"""Most lists of value references whose checked plan a slave keeps, per call kind."""
 
 
 def _as_slice(vrs: list[int]) -> slice | None:
@@ -53,6 +56,19 @@ def _as_slice(vrs: list[int]) -> slice | None:
     if vrs and list(vrs) == list(range(vrs[0], vrs[0] + len(vrs))):
         return slice(vrs[0], vrs[0] + len(vrs))
     return None
+
+
+def _block(index: dict[str, int], names: list[str], what: str) -> slice:
+    """The slice of the value table that holds ``names``, which must be consecutive.
+
+    The slaves read and write their inputs and outputs as list slices (one C-level
+    copy each); the declaration table keeps every such block consecutive.
+    """
+    where = _as_slice([index[name] for name in names])
+    if where is None:
+        raise RuntimeError(f"{what} ({', '.join(names)}) are not consecutive in the "
+                           "declaration table")
+    return where
 
 
 class ComponentSlave(Fmi2Slave):
@@ -102,7 +118,9 @@ class ComponentSlave(Fmi2Slave):
         # The per-step calls test against these directly (see get_real, set_real).
         self._real_vrs = self._of_type["Real"]
         self._real_inputs = self._inputs & self._real_vrs
-        self._output_slice = _as_slice(self._output_vrs)
+        self._output_slice = _block(self.index, list(self.OUTPUTS), f"outputs of {decl.name}")
+        self._real_get_plans: dict[tuple[int, ...], tuple[slice | list[int], bool]] = {}
+        self._real_set_plans: dict[tuple[int, ...], slice | list[int]] = {}
         self._feedthrough = decl.direct_feedthrough
 
         self._start_time = 0.0
@@ -166,13 +184,10 @@ class ComponentSlave(Fmi2Slave):
 
     def _refresh(self) -> None:
         core = self._core
-        out = self._compute_outputs(core if core is not None else self._build_core())
-        values = self._values
-        if self._output_slice is not None:
-            values[self._output_slice] = out  # one C-level copy (len(out) == len(OUTPUTS))
-        else:
-            for vr, value in zip(self._output_vrs, out):
-                values[vr] = value
+        if core is None:
+            core = self._build_core()
+        # One C-level copy; _compute_outputs returns exactly len(OUTPUTS) values.
+        self._values[self._output_slice] = self._compute_outputs(core)
         self._stale = False
 
     # ------------------------------------------------------------------ FMI calls
@@ -229,13 +244,24 @@ class ComponentSlave(Fmi2Slave):
             values[vr] = value
 
     def get_real(self, vrs: list[int]) -> list[float]:
-        # Called several times per step: _get inlined, the same checks.
-        if not self._real_vrs.issuperset(vrs):
-            self._check(vrs, self._real_vrs, "get as Real")
-        if self._stale and not self._outputs.isdisjoint(vrs):
+        # Called several times per step with the same few lists: each list is checked
+        # once, then answered from its plan (a slice where the references are
+        # consecutive, as they are for the per-step reads of the master).
+        plan = self._real_get_plans.get(tuple(vrs)) or self._plan_real_get(vrs)
+        where, reads_outputs = plan
+        if reads_outputs and self._stale:
             self._refresh()
         values = self._values
-        return [values[vr] for vr in vrs]
+        if where.__class__ is slice:
+            return values[where]
+        return [values[vr] for vr in where]
+
+    def _plan_real_get(self, vrs: list[int]) -> tuple[slice | list[int], bool]:
+        self._check(vrs, self._real_vrs, "get as Real")
+        plan = (_as_slice(vrs) or list(vrs), not self._outputs.isdisjoint(vrs))
+        if len(self._real_get_plans) < _PLANS_KEPT:
+            self._real_get_plans[tuple(vrs)] = plan
+        return plan
 
     def get_integer(self, vrs: list[int]) -> list[int]:
         return self._get(vrs, "Integer")
@@ -248,16 +274,34 @@ class ComponentSlave(Fmi2Slave):
         return []
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        if self._real_inputs.issuperset(vrs):
-            # Inputs only, the per-step case: what _set does for them, without the
-            # parameter handling.
-            if self._feedthrough:
-                self._stale = True
-            store = self._values
-            for vr, value in zip(vrs, values):
+        where = self._real_set_plans.get(tuple(vrs))
+        if where is None:
+            where = self._plan_real_set(vrs)
+            if where is None:  # not inputs only: parameters, or an error
+                self._set(vrs, [float(v) for v in values], "Real")
+                return
+        # Inputs only, the per-step case: what _set does for them, without the
+        # parameter handling.
+        if self._feedthrough:
+            self._stale = True
+        store = self._values
+        if where.__class__ is slice:
+            if len(values) != len(vrs):  # a slice assignment would resize the table
+                raise ValueError(f"{self.instance_name}: {len(vrs)} value references "
+                                 f"but {len(values)} values")
+            store[where] = map(float, values)
+        else:
+            for vr, value in zip(where, values):
                 store[vr] = float(value)
-            return
-        self._set(vrs, [float(v) for v in values], "Real")
+
+    def _plan_real_set(self, vrs: list[int]) -> slice | list[int] | None:
+        """Where to store a set of Real inputs only; None for any other references."""
+        if not self._real_inputs.issuperset(vrs):
+            return None
+        where = _as_slice(vrs) or list(vrs)
+        if len(self._real_set_plans) < _PLANS_KEPT:
+            self._real_set_plans[tuple(vrs)] = where
+        return where
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         self._set(vrs, [int(v) for v in values], "Integer")
@@ -317,17 +361,13 @@ class PlantSlave(ComponentSlave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self._u_vrs = [self.index[f"u_e[{k}]"] for k in (1, 2, 3)]
-        self._u_slice = _as_slice(self._u_vrs)
+        self._u_slice = _block(self.index, [f"u_e[{k}]" for k in (1, 2, 3)], "u_e")
 
     def _compute_outputs(self, plant) -> list[float]:
         return [*plant.x, *plant.end_effector(), *plant.external_torque()]
 
     def _advance(self, plant, t: float, h: float) -> None:
-        values = self._values
-        u_slice = self._u_slice
-        plant.step(t, h, values[u_slice] if u_slice is not None
-                   else [values[vr] for vr in self._u_vrs])
+        plant.step(t, h, self._values[self._u_slice])
 
     def _restart_core(self, plant) -> None:
         plant.reset(self._start_time)
@@ -356,41 +396,17 @@ class TrajectorySlave(ComponentSlave):
 class ControllerSlave(ComponentSlave):
     """A joint controller: u_e from the inputs at the same instant (direct feedthrough).
 
-    The arguments of ``Controller.output`` that a controller has no input for (PD: i,
-    ddq_d) are passed as zeros; such a controller does not read them.
+    Subclasses set ``SIGNALS``, the input vectors their :meth:`_compute_outputs`
+    reads, in the order :meth:`_read_signals` returns them.
     """
 
-    SIGNALS: ClassVar[tuple[str, ...]] = ("q", "dq", "i", "q_d", "dq_d", "ddq_d")
+    SIGNALS: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        index = self.index
-        self._signal_vrs = [
-            [index[f"{s}[{k}]"] for k in (1, 2, 3)] if f"{s}[1]" in index else None
-            for s in self.SIGNALS
-        ]
-        # Slices where a signal's value references are consecutive (they are in the
-        # declaration table): one list slice per argument instead of a comprehension.
-        self._signal_slices = [None if vrs is None else _as_slice(vrs)
-                               for vrs in self._signal_vrs]
-        if any(s is None for s, vrs in zip(self._signal_slices, self._signal_vrs)
-               if vrs is not None):
-            self._signal_slices = None
-
-    def _extra_outputs(self, controller) -> tuple[float, ...]:
-        """Outputs after u_e, in ``OUTPUTS`` order."""
-        return ()
-
-    def _compute_outputs(self, controller) -> list[float]:
-        values = self._values
-        slices = self._signal_slices
-        if slices is not None:
-            args = [_ZERO3 if s is None else values[s] for s in slices]
-        else:
-            args = [_ZERO3 if vrs is None else [values[vr] for vr in vrs]
-                    for vrs in self._signal_vrs]
-        u = controller.output(*args)
-        return [*u, *self._extra_outputs(controller)]
+        # One C-level call returns every signal as a list slice of the value table.
+        self._read_signals = itemgetter(*(
+            _block(self.index, [f"{s}[{k}]" for k in (1, 2, 3)], s) for s in self.SIGNALS))
 
     def _advance(self, controller, t: float, h: float) -> None:
         # The step integrates with the errors held from the output at t, which must
@@ -417,9 +433,11 @@ class NNControllerSlave(ControllerSlave):
         *(f"{s}[{k}]" for s in ("u_e", "xi", "eta") for k in (1, 2, 3)),
         "V1", "W1_norm", "W2_norm",
     )
+    SIGNALS = ("q", "dq", "i", "q_d", "dq_d", "ddq_d")
 
-    def _extra_outputs(self, nn) -> tuple[float, ...]:
-        return (*nn.xi, *nn.eta, nn.V1_value, nn.W1_norm, nn.W2_norm)
+    def _compute_outputs(self, nn) -> list[float]:
+        u = nn.output(*self._read_signals(self._values))
+        return [*u, *nn.xi, *nn.eta, nn.V1_value, nn.W1_norm, nn.W2_norm]
 
 
 class PDControllerSlave(ControllerSlave):
@@ -427,3 +445,8 @@ class PDControllerSlave(ControllerSlave):
 
     component_name = "PDController"
     OUTPUTS = tuple(f"u_e[{k}]" for k in (1, 2, 3))
+    SIGNALS = ("q", "dq", "q_d", "dq_d")
+
+    def _compute_outputs(self, pd) -> list[float]:
+        q, dq, q_d, dq_d = self._read_signals(self._values)
+        return pd.output(q, dq, _ZERO3, q_d, dq_d, _ZERO3)  # PD reads neither i nor ddq_d
