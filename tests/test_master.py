@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uvms_cosim.master import AlgebraicLoopError, exchange_order, run
+from uvms_cosim.master import AlgebraicLoopError, Read, Send, exchange_order, run, step_plan
 from uvms_cosim.scenario import (
     Connection,
     ModelInfo,
+    System,
     VariableInfo,
     load_models,
     load_scenario,
@@ -95,6 +96,62 @@ def test_loop_through_three_components_is_named():
     with pytest.raises(AlgebraicLoopError, match=r"^algebraic loop of direct feedthrough: "
                                                  r"a -> b -> c -> a;"):
         exchange_order(models, connections)
+
+
+# --------------------------------------------------------------------------- step plan
+def _plan_system(models, connections, record) -> System:
+    pairs = tuple(tuple(r.split(".")) for r in record)
+    return System(None, models, {i: {} for i in models}, tuple(connections), pairs, {})
+
+
+LOOP_MODELS = {
+    "ctrl": _model("Controller", ["y", "r"], {"u": ["y", "r"], "e": ["y", "r"]}),
+    "plant": _model("Plant", ["u"], {"y": [], "energy": []}),
+    "ref": REFERENCE,
+}
+LOOP_CONNECTIONS = [_c("plant.y", "ctrl.y"), _c("ref.r", "ctrl.r"), _c("ctrl.u", "plant.u")]
+
+
+def test_each_fmu_is_read_once_per_step_for_its_connections_and_its_recording():
+    record = ["ctrl.u", "ctrl.e", "plant.y", "plant.energy", "ref.r"]
+    plan = step_plan(_plan_system(LOOP_MODELS, LOOP_CONNECTIONS, record))
+    assert plan.reads == (
+        Read("plant", "Real", ("y", "energy"), 0, (Send("ctrl", 0, ("y",)),)),
+        Read("ref", "Real", ("r",), 2, (Send("ctrl", 0, ("r",)),)),
+        Read("ctrl", "Real", ("u", "e"), 3, (Send("plant", 0, ("u",)),)),
+    )
+    assert plan.late == ()
+    assert plan.steps == ("plant", "ref", "ctrl")
+    # The recorded values are where the reads put them: ctrl.u at 3, ctrl.e at 4, ...
+    assert plan.record == (("Real", 3), ("Real", 4), ("Real", 0), ("Real", 1), ("Real", 2))
+
+
+def test_recorded_output_that_depends_on_an_input_set_later_is_read_after_the_exchange():
+    # g comes first (its connected output w does not depend on x), so its recorded z,
+    # which does, must wait for src's value: the late read, as before the exchange
+    # was merged into one read per FMU. Jacobi reads everything before any set.
+    gain = _model("Gain", ["x"], {"z": ["x"], "w": []})
+    models = {"g": gain, "src": REFERENCE, "sink": PLANT}
+    connections = [_c("src.r", "g.x"), _c("g.w", "sink.u")]
+    record = ["g.z", "g.w", "src.r"]
+    system = _plan_system(models, connections, record)
+    seidel = step_plan(system)
+    assert [r.instance for r in seidel.reads] == ["g", "src"]
+    assert seidel.reads[0].variables == ("w",)
+    assert seidel.late == (Read("g", "Real", ("z",), 2),)
+    assert seidel.record == (("Real", 2), ("Real", 0), ("Real", 1))
+    jacobi = step_plan(system, "jacobi")
+    assert jacobi.late == ()
+    assert jacobi.reads[0].variables == ("w", "z")
+
+
+def test_an_output_feeding_two_fmus_is_read_once_per_destination_run():
+    models = {"ref": REFERENCE, "a": PLANT, "b": PLANT}
+    connections = [_c("ref.r", "b.u"), _c("ref.r", "a.u")]
+    plan = step_plan(_plan_system(models, connections, ["ref.r", "a.y"]))
+    assert plan.reads[0] == Read("ref", "Real", ("r", "r"), 0,
+                                 (Send("a", 0, ("u",)), Send("b", 1, ("u",))))
+    assert plan.record == (("Real", 0), ("Real", 2))
 
 
 # --------------------------------------------------------------------------- toy FMU

@@ -35,11 +35,12 @@ Initialization
     Finally all values are exchanged once more at t_0. Both algorithms start from
     these consistent values.
 
-Per step the master makes one get and one set call per connection group (all
-connections of one type from FMU A to FMU B, value references resolved once into
-ctypes arrays that double as the exchange buffer), one get per FMU and type for
-recording (into consecutive slices of one ctypes array per type, copied once per
-step into a preallocated numpy array), and one doStep per FMU.
+Per step (:func:`step_plan`) the master makes one get per FMU and type, which
+reads both what the FMU sends and what is recorded of it; one set per connection
+group (all connections of one type from FMU A to FMU B), which takes its run of the
+values just read; and one doStep per FMU. Value references are resolved once into
+ctypes arrays; the values of one type live in one ctypes array, the exchange buffer
+of every call, copied once per step into a preallocated numpy array.
 """
 
 from __future__ import annotations
@@ -356,7 +357,8 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
     """
     exp = system.experiment
     algorithm = algorithm or exp.algorithm
-    order = exchange_order(system.models, system.connections)
+    plan = step_plan(system, algorithm)
+    order = list(plan.steps)
     n = exp.steps
     h = exp.step
     log: list[LogMessage] = []
@@ -386,26 +388,25 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
                 f = instances[inst].fmu
                 f.setupExperiment(startTime=exp.start, stopTime=exp.stop)
                 f.enterInitializationMode()
-            groups = _connection_groups(system, instances, order)
+            reads, late, copies, arrays = _resolve(plan, system, instances, n + 1)
             # Leave initialization in the exchange order, handing each component's
             # outputs on to the components it feeds while they are still initializing,
             # so that every component leaves initialization with consistent inputs.
             for inst in order:
                 current = inst
                 instances[inst].fmu.exitInitializationMode()
-                current = _propagate([g for g in groups if g[8] == inst])
+                current = _propagate([r for r in reads if r[5] == inst])
             stage = "exchanging the start values failed"
-            current = _propagate(groups)
+            current = _propagate(reads)
         except _ExchangeError as exc:
             raise InitializationError(_failure(instances, exc.instance, exc.__cause__, log,
                                                stage)) from None
         except Exception as exc:
             raise InitializationError(_failure(instances, current, exc, log, stage)) from None
 
-        recorders, copies, arrays = _recorders(system, instances, n + 1)
         steppers = [(instances[i].fmu.fmi2DoStep, instances[i].fmu.component, i)
                     for i in order]
-        rows, done, partial = _loop(groups, recorders, copies, steppers, exp.start, h, n,
+        rows, done, partial = _loop(reads, late, copies, steppers, exp.start, h, n,
                                     algorithm == "jacobi", progress, instances, log)
         wall = _time.perf_counter() - wall0
         data = np.empty((rows, len(system.record)))
@@ -455,28 +456,166 @@ def _extracted(path: Path) -> str:
     return _EXTRACTED[key]
 
 
-def _connection_groups(system: System, instances: Mapping[str, _Instance],
-                       order: list[str]) -> list[tuple]:
-    """(get, src, src_vrs, n, buffer, set, dst, dst_vrs, src name, dst name) per group.
+@dataclass(frozen=True)
+class Send:
+    """A set call: the values at ``start`` of a :class:`Read` into inputs of ``dst``."""
 
-    Sorted by the position of the source in the exchange order; the buffer that the
-    get fills is the one the set reads.
+    dst: str
+    start: int
+    inputs: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Read:
+    """A get call: values of one type of one FMU, and the set calls they feed.
+
+    ``offset`` is where the values go in the concatenation of all reads of the type,
+    in plan order (``reads``, then ``late``): the row that a step records.
     """
-    grouped: dict[tuple[str, str, str], tuple[list[int], list[int]]] = {}
+
+    instance: str
+    type: str
+    variables: tuple[str, ...]
+    offset: int
+    sends: tuple[Send, ...] = ()
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """The FMI calls of one communication point.
+
+    reads : in the exchange order. Gauss-Seidel makes each read's set calls right
+        after it; Jacobi makes all reads, then all set calls.
+    late : recorded outputs that depend on an input set after their FMU's read (an
+        unconnected feedthrough output); read after all set calls.
+    steps : the doStep order.
+    record : (type, offset) of each recorded variable, in ``System.record`` order.
+    """
+
+    reads: tuple[Read, ...]
+    late: tuple[Read, ...]
+    steps: tuple[str, ...]
+    record: tuple[tuple[str, int], ...]
+    jacobi: bool
+
+
+def step_plan(system: System, algorithm: str = "gauss-seidel") -> StepPlan:
+    """The FMI calls that :func:`run` makes at each communication point.
+
+    One get per FMU and type holds both what the FMU sends and what is recorded of
+    it, and one set per connected pair of FMUs and type takes a run of those values;
+    so a step costs at most one get per FMU and type, one set per connection group
+    and one doStep per FMU (plus a late get for outputs that must be read after the
+    exchange, which the paper scenarios have none of).
+    """
+    order = exchange_order(system.models, system.connections)
+    jacobi = algorithm == "jacobi"
+    position = {inst: k for k, inst in enumerate(order)}
+    groups: dict[tuple[str, str, str], list[Connection]] = {}
     for c in system.connections:
-        a, b = system.models[c.src], system.models[c.dst]
-        svrs, dvrs = grouped.setdefault((c.src, c.dst, c.type), ([], []))
-        svrs.append(a.variables[c.src_var].vr)
-        dvrs.append(b.variables[c.dst_var].vr)
-    groups = []
-    for (src, dst, kind), (svrs, dvrs) in sorted(
-            grouped.items(), key=lambda item: (order.index(item[0][0]),
-                                               order.index(item[0][1]))):
-        buf = (_C_TYPES[kind] * len(svrs))()
-        groups.append((instances[src].getter(kind), instances[src].fmu.component,
-                       _vr_array(svrs), len(svrs), buf, instances[dst].setter(kind),
-                       instances[dst].fmu.component, _vr_array(dvrs), src, dst))
-    return groups
+        groups.setdefault((c.src, c.dst, c.type), []).append(c)
+    # Gauss-Seidel reads an FMU before the sets from FMUs later in the order (or from
+    # itself): those inputs are not yet set when it is read.
+    unset: dict[str, set[str]] = {inst: set() for inst in order}
+    if not jacobi:
+        for (src, dst, _), conns in groups.items():
+            if position[src] >= position[dst]:
+                unset[dst].update(c.dst_var for c in conns)
+    recorded: dict[tuple[str, str], list[str]] = {}
+    for inst, var in system.record:
+        recorded.setdefault((inst, system.models[inst].variables[var].type), []).append(var)
+
+    offsets = dict.fromkeys(_C_TYPES, 0)
+    where: dict[tuple[str, str], tuple[str, int]] = {}
+    reads: list[Read] = []
+    deferred: list[tuple[str, str, list[str]]] = []
+    for inst in order:
+        model = system.models[inst]
+        for kind in _C_TYPES:
+            variables: list[str] = []
+            sends = []
+            for (src, dst, k), conns in sorted(groups.items(),
+                                               key=lambda item: position[item[0][1]]):
+                if src == inst and k == kind:
+                    sends.append(Send(dst, len(variables), tuple(c.dst_var for c in conns)))
+                    variables += [c.src_var for c in conns]
+            for j, var in enumerate(variables):
+                where.setdefault((inst, var), (kind, offsets[kind] + j))
+            late = []
+            for var in recorded.get((inst, kind), []):
+                if (inst, var) in where:
+                    continue
+                if model.inputs_of(var) & unset[inst]:
+                    late.append(var)
+                    continue
+                where[(inst, var)] = (kind, offsets[kind] + len(variables))
+                variables.append(var)
+            if variables:
+                reads.append(Read(inst, kind, tuple(variables), offsets[kind], tuple(sends)))
+                offsets[kind] += len(variables)
+            if late:
+                deferred.append((inst, kind, late))
+    late_reads = []
+    for inst, kind, variables in deferred:
+        for j, var in enumerate(variables):
+            where[(inst, var)] = (kind, offsets[kind] + j)
+        late_reads.append(Read(inst, kind, tuple(variables), offsets[kind]))
+        offsets[kind] += len(variables)
+    missing = [f"{i}.{v}" for i, v in system.record if (i, v) not in where]
+    if missing:
+        raise ValueError(f"cannot record {', '.join(missing)}: only Real, Integer and "
+                         "Boolean variables are recorded")
+    return StepPlan(tuple(reads), tuple(late_reads), tuple(order),
+                    tuple(where[key] for key in system.record), jacobi)
+
+
+def _resolve(plan: StepPlan, system: System, instances: Mapping[str, _Instance], rows: int):
+    """The plan in ctypes: ``(reads, late, copies, arrays)``.
+
+    reads, late : (get, component, vrs, n, buffer, instance, sends) per read, with
+        sends a list of (set, component, vrs, n, buffer, instance). The buffers of one
+        type are consecutive slices of one ctypes array, and a set's buffer is the run
+        of its read's buffer that it sends: no value is copied between the calls.
+    copies : (view, positions, array): after the reads, row k of ``array`` takes the
+        recorded ``positions`` of ``view`` (all of it, in one copy, when everything
+        read is recorded).
+    arrays : (columns of the result, array) for assembling the result.
+    """
+    totals = dict.fromkeys(_C_TYPES, 0)
+    for r in (*plan.reads, *plan.late):
+        totals[r.type] = max(totals[r.type], r.offset + len(r.variables))
+    wholes = {kind: (ctype * totals[kind])() for kind, ctype in _C_TYPES.items()
+              if totals[kind]}
+
+    def view(kind: str, start: int, n: int):
+        ctype = _C_TYPES[kind]
+        return (ctype * n).from_buffer(wholes[kind], start * ctypes.sizeof(ctype))
+
+    def resolve(r: Read) -> tuple:
+        src, model = instances[r.instance], system.models[r.instance]
+        sends = []
+        for s in r.sends:
+            dst, dst_model = instances[s.dst], system.models[s.dst]
+            sends.append((dst.setter(r.type), dst.fmu.component,
+                          _vr_array([dst_model.variables[v].vr for v in s.inputs]),
+                          len(s.inputs), view(r.type, r.offset + s.start, len(s.inputs)),
+                          s.dst))
+        return (src.getter(r.type), src.fmu.component,
+                _vr_array([model.variables[v].vr for v in r.variables]), len(r.variables),
+                view(r.type, r.offset, len(r.variables)), r.instance, sends)
+
+    copies, arrays = [], []
+    for kind, whole in wholes.items():
+        picked = sorted((offset, j) for j, (k, offset) in enumerate(plan.record) if k == kind)
+        if not picked:
+            continue
+        positions = np.array([offset for offset, _ in picked])
+        arr = np.zeros((rows, len(picked)))
+        every = len(picked) == totals[kind]  # sorted and unique: then 0, 1, ..., total - 1
+        copies.append((np.ctypeslib.as_array(whole), None if every else positions, arr))
+        arrays.append((np.array([j for _, j in picked]), arr))
+    return ([resolve(r) for r in plan.reads], [resolve(r) for r in plan.late], copies,
+            arrays)
 
 
 class _ExchangeError(Exception):
@@ -485,56 +624,22 @@ class _ExchangeError(Exception):
         self.instance = instance
 
 
-def _propagate(groups: list[tuple]) -> str:
-    """Exchange every group in order; returns "" (for the caller's bookkeeping)."""
-    for get, sc, svr, nv, buf, set_, dc, dvr, src, dst in groups:
+def _propagate(reads: list[tuple]) -> str:
+    """Make each read and its set calls, in order; returns "" (for the caller's bookkeeping)."""
+    for get, sc, svr, nv, buf, src, sends in reads:
         try:
             get(sc, svr, nv, buf)
         except Exception as exc:
             raise _ExchangeError(src) from exc
-        try:
-            set_(dc, dvr, nv, buf)
-        except Exception as exc:
-            raise _ExchangeError(dst) from exc
+        for set_, dc, dvr, dn, dbuf, dst in sends:
+            try:
+                set_(dc, dvr, dn, dbuf)
+            except Exception as exc:
+                raise _ExchangeError(dst) from exc
     return ""
 
 
-def _recorders(system: System, instances: Mapping[str, _Instance], rows: int):
-    """The recording plan: ``(recorders, copies, arrays)``.
-
-    recorders : one (get, component, vrs, n, buffer, instance) per FMU and type.
-    copies : (view, array) pairs; after the gets, ``array[k] = view`` for each. The
-        buffers of one type are consecutive slices of one ctypes array, so a step
-        costs one copy per type, not one per FMU.
-    arrays : (columns of the result, array) for assembling the result.
-    """
-    by_key: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
-    for j, (inst, var) in enumerate(system.record):
-        v = system.models[inst].variables[var]
-        vrs, cols = by_key.setdefault((inst, v.type), ([], []))
-        vrs.append(v.vr)
-        cols.append(j)
-    recorders, copies, arrays = [], [], []
-    for kind, ctype in _C_TYPES.items():
-        keys = [key for key in by_key if key[1] == kind]
-        if not keys:
-            continue
-        total = sum(len(by_key[key][0]) for key in keys)
-        whole = (ctype * total)()
-        arr = np.zeros((rows, total))
-        offset = 0
-        for inst, _ in keys:
-            vrs, _cols = by_key[(inst, kind)]
-            buf = (ctype * len(vrs)).from_buffer(whole, offset * ctypes.sizeof(ctype))
-            recorders.append((instances[inst].getter(kind), instances[inst].fmu.component,
-                              _vr_array(vrs), len(vrs), buf, inst))
-            offset += len(vrs)
-        copies.append((np.ctypeslib.as_array(whole), arr))
-        arrays.append((np.array([j for key in keys for j in by_key[key][1]]), arr))
-    return recorders, copies, arrays
-
-
-def _loop(groups, recorders, copies, steppers, start: float, h: float, n: int, jacobi: bool,
+def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi: bool,
           progress, instances, log) -> tuple[int, int, dict | None]:
     """The communication loop. Returns (rows recorded, steps done, partial or None)."""
     stride = max(1, n // 200)
@@ -545,28 +650,28 @@ def _loop(groups, recorders, copies, steppers, start: float, h: float, n: int, j
     try:
         for k in range(n + 1):
             t = start + k * h
+            phase = "exchange"
             if jacobi:
-                phase = "get"
-                for get, sc, svr, nv, buf, _set, _dc, _dvr, src, _dst in groups:  # noqa: B007
+                for get, sc, svr, nv, buf, src, _sends in reads:  # noqa: B007
                     get(sc, svr, nv, buf)
-                phase = "record"
-                for get, c, vr, nv, buf, inst in recorders:  # noqa: B007
-                    get(c, vr, nv, buf)
-                for view, arr in copies:
-                    arr[k] = view
-                phase = "set"
-                for _get, _sc, _svr, nv, buf, set_, dc, dvr, _src, dst in groups:  # noqa: B007
-                    set_(dc, dvr, nv, buf)
             else:
-                phase = "exchange"
-                for get, sc, svr, nv, buf, set_, dc, dvr, src, dst in groups:  # noqa: B007
+                for get, sc, svr, nv, buf, src, sends in reads:  # noqa: B007
                     get(sc, svr, nv, buf)
-                    set_(dc, dvr, nv, buf)
-                phase = "record"
-                for get, c, vr, nv, buf, inst in recorders:  # noqa: B007
-                    get(c, vr, nv, buf)
-                for view, arr in copies:
-                    arr[k] = view
+                    for set_, dc, dvr, dn, dbuf, dst in sends:  # noqa: B007
+                        set_(dc, dvr, dn, dbuf)
+            phase = "record"
+            for get, c, vr, nv, buf, inst, _sends in late:  # noqa: B007
+                get(c, vr, nv, buf)
+            for whole, positions, arr in copies:
+                if positions is None:
+                    arr[k] = whole
+                else:
+                    arr[k] = whole[positions]
+            if jacobi:
+                phase = "exchange"
+                for _get, _sc, _svr, _nv, _buf, src, sends in reads:  # noqa: B007
+                    for set_, dc, dvr, dn, dbuf, dst in sends:  # noqa: B007
+                        set_(dc, dvr, dn, dbuf)
             rows = k + 1
             if k == n:
                 break
@@ -578,9 +683,9 @@ def _loop(groups, recorders, copies, steppers, start: float, h: float, n: int, j
                 progress(done, n)
     except Exception as exc:
         # The loop variables src, dst and inst still name the component that failed.
-        function = getattr(exc, "function", "")
-        if phase in ("get", "set", "exchange"):
-            inst = dst if phase == "set" or function.startswith("fmi2Set") else src
+        function = getattr(exc, "function", "") or ""
+        if phase == "exchange":
+            inst = dst if function.startswith("fmi2Set") else src
             what = "exchanging values failed"
         elif phase == "record":
             what = "reading the recorded outputs failed"
