@@ -222,6 +222,38 @@ def test_type_mismatch():
                                "'a.y' is Real, 'b.n' is Integer")
 
 
+def _string_models():
+    text = VariableInfo("s", "String", "output", "discrete", 0)
+    real = VariableInfo("y", "Real", "output", "continuous", 1)
+    sink = VariableInfo("t", "String", "input", "discrete", 0)
+    return {"a": ModelInfo("A", "A", "", {"s": text, "y": real}),
+            "b": ModelInfo("B", "B", "", {"t": sink})}
+
+
+def _string_scenario(connections=(), record=None):
+    from uvms_cosim.scenario import Experiment, Scenario
+
+    return Scenario(Path("t.toml"), "t", "", Experiment(0.0, 1.0, 0.1), {}, connections,
+                    record, {})
+
+
+def test_string_outputs_are_left_out_of_a_default_or_bare_record():
+    for record in (None, ("a",)):
+        system = resolve(_string_scenario(record=record), _string_models())
+        assert system.record == (("a", "y"),)
+
+
+def test_string_variables_cannot_be_recorded_or_connected():
+    with pytest.raises(ScenarioError) as info:
+        resolve(_string_scenario(record=("a.s",)), _string_models())
+    assert str(info.value) == ("t.toml: record #1 (\"a.s\"): 'a.s' is a String output; only "
+                               "Real, Integer, Boolean outputs can be recorded")
+    with pytest.raises(ScenarioError) as info:
+        resolve(_string_scenario(connections=(("a.s", "b.t"),)), _string_models())
+    assert str(info.value) == ("t.toml: connections #1 (\"a.s\" -> \"b.t\"): 'a.s' is a "
+                               "String; the master exchanges Real, Integer, Boolean values only")
+
+
 @pytest.mark.parametrize(("experiment", "message"), [
     ("stop = 0.2\nstep = 0.0", "experiment.step: expected a number > 0 (s), got 0.0"),
     ("stop = 0.2\nstep = -1e-3", "experiment.step: expected a number > 0 (s), got -0.001"),

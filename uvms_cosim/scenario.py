@@ -28,8 +28,10 @@ Names are ``instance.variable`` with the FMU's own (structured) variable names. 
 vector name such as ``plant.q`` stands for all its elements ``q[1]``, ``q[2]``, ...;
 a list value of a parameter sets the elements in order. ``parameters`` may set
 parameters and the start values of inputs. ``record`` takes outputs only; a bare
-instance name records all its outputs. The top-level ``connections``, ``record``
-and ``description`` keys must come before the first table, as TOML requires.
+instance name records all its outputs. Connections and recording take Real, Integer
+and Boolean variables (String outputs are left out of a bare or default record).
+The top-level ``connections``, ``record`` and ``description`` keys must come before
+the first table, as TOML requires.
 
 Loading is in two stages: :func:`load_scenario` reads the file and checks its
 shape; :func:`resolve` checks it against the model descriptions of the FMUs
@@ -71,6 +73,9 @@ _ROLE_SOURCES = {
 }
 
 _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+EXCHANGED_TYPES = ("Real", "Integer", "Boolean")
+"""The variable types that the master connects and records."""
+
 _TOP_KEYS = ("name", "description", "experiment", "components", "connections", "record",
              "metrics")
 _EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm")
@@ -709,6 +714,9 @@ def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
             if ua.type != ub.type:
                 raise ScenarioError(file, entry, f"types differ: '{sa}.{xa}' is {ua.type}, "
                                     f"'{sb}.{xb}' is {ub.type}")
+            if ua.type not in EXCHANGED_TYPES:
+                raise ScenarioError(file, entry, f"'{sa}.{xa}' is a {ua.type}; the master "
+                                    f"exchanges {', '.join(EXCHANGED_TYPES)} values only")
             if ua.unit and ub.unit and ua.unit != ub.unit:
                 raise ScenarioError(file, entry, f"units differ: '{sa}.{xa}' is in {ua.unit}, "
                                     f"'{sb}.{xb}' in {ub.unit}")
@@ -728,12 +736,14 @@ def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
     record: list[tuple[str, str]] = []
     if scenario.record is None:
         for inst, model in models.items():
-            record += [(inst, n) for n in model.names("output")]
+            record += [(inst, n) for n in model.names("output")
+                       if model.variables[n].type in EXCHANGED_TYPES]
     else:
         for k, item in enumerate(scenario.record, 1):
             entry = f"record #{k} (\"{item}\")"
             if item in models:
-                record += [(item, n) for n in models[item].names("output")]
+                record += [(item, n) for n in models[item].names("output")
+                           if models[item].variables[n].type in EXCHANGED_TYPES]
                 continue
             inst, var = _split(file, entry, item, models)
             for n in _expand(file, entry, models, inst, var, "output"):
@@ -741,6 +751,10 @@ def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
                 if variable.causality != "output":
                     raise ScenarioError(file, entry, f"'{inst}.{n}' is {_article(variable)}; "
                                         "only outputs can be recorded")
+                if variable.type not in EXCHANGED_TYPES:
+                    raise ScenarioError(file, entry, f"'{inst}.{n}' is a {variable.type} "
+                                        f"output; only {', '.join(EXCHANGED_TYPES)} outputs "
+                                        "can be recorded")
                 record.append((inst, n))
 
     roles = _roles(scenario, models)
