@@ -10,11 +10,15 @@
     by exactly the FMI calls that the master makes per step (the same grouping, the
     same call path), and nothing else; also with logging off, which pythonfmu makes
     cheaper per call;
-(d) OSP libcosim (libcosimpy) on the SSP export of the same scenario.
+(d) OSP libcosim (libcosimpy) on the SSP export of the same scenario;
+(e) the in-process loop of (a) making the floor's calls of (c) at every step: what
+    an FMU path costs at the least, with the cost of interleaving the physics with
+    FMI calls (the caches and branch predictors that each evicts for the other).
 
-Then the ratios (b)/(a), ((b) - (a))/(c), (d)/(b), the real-time factor of the paper
-run through FMUs, and how the cost grows with the simulated time and with the
-number of drag strips.
+Then the ratios (b)/(a), ((b) - (a))/(c), ((e) - (a))/(c), (d)/(b), the real-time
+factor of the paper run through FMUs, and how the cost grows with the simulated time
+and with the number of drag strips. ``--instructions`` adds instruction counts per
+step of (a), (b), (c) and (e) under valgrind, which the machine's load does not move.
 
 Every figure is the best of ``--repeats`` runs. Each FMU run is a fresh process
 (pythonfmu 0.7.0 cannot instantiate one FMU twice in a process), timed inside it.
@@ -23,6 +27,7 @@ less so. CPU time (process time) is printed next to wall time; it is steadier wh
 other processes compete for the cores.
 
 Usage: python benchmarks/bench_cosim.py [--repeats 5] [--stop 5.0] [--no-scaling]
+       [--instructions]
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ import dataclasses
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -143,38 +149,31 @@ def build_floor_fmus(models: list[str], out: Path) -> dict[str, Path]:
 
 # --------------------------------------------------------------------------- call plan
 def call_plan(system) -> dict:
-    """The FMI calls the master makes per step, grouped as ``master.run`` groups them.
+    """The FMI calls ``master.run`` makes per step (``master.step_plan``), as counts.
 
-    One get and one set per connection group (source, destination, type); one get
-    per recorded FMU and type; one doStep per FMU, in the exchange order.
+    reads: [instance, values read, [[destination, values set], ...]], in call order;
+    late: [instance, values read]; order: the doStep order.
     """
-    from uvms_cosim.master import exchange_order
+    from uvms_cosim.master import step_plan
 
-    order = exchange_order(system.models, system.connections)
-    groups: dict[tuple[str, str, str], int] = {}
-    for c in system.connections:
-        key = (c.src, c.dst, c.type)
-        groups[key] = groups.get(key, 0) + 1
-    ordered = sorted(groups, key=lambda g: (order.index(g[0]), order.index(g[1])))
-    records: dict[tuple[str, str], int] = {}
-    for inst, var in system.record:
-        key = (inst, system.models[inst].variables[var].type)
-        records[key] = records.get(key, 0) + 1
+    plan = step_plan(system)
     return {
-        "order": order,
-        "models": {i: system.models[i].model_name for i in order},
-        "groups": [[s, d, t, groups[(s, d, t)]] for s, d, t in ordered],
-        "records": [[i, t, n] for (i, t), n in records.items()],
+        "order": list(plan.steps),
+        "models": {i: system.models[i].model_name for i in plan.steps},
+        "reads": [[r.instance, len(r.variables), [[s.dst, len(s.inputs)] for s in r.sends]]
+                  for r in plan.reads],
+        "late": [[r.instance, len(r.variables)] for r in plan.late],
     }
 
 
 def describe_plan(plan: dict) -> str:
-    g = plan["groups"]
-    r = plan["records"]
-    calls = 2 * len(g) + len(r) + len(plan["order"])
-    return (f"{calls} FMI calls per step: {len(g)} getReal + {len(g)} setReal for the "
-            f"connections ({', '.join(f'{s}->{d} {n}' for s, d, _, n in g)}), "
-            f"{len(r)} getReal to record ({', '.join(f'{i} {n}' for i, _, n in r)}), "
+    reads, late = plan["reads"], plan["late"]
+    sets = [(src, dst, k) for src, _, sends in reads for dst, k in sends]
+    gets = len(reads) + len(late)
+    calls = gets + len(sets) + len(plan["order"])
+    return (f"{calls} FMI calls per step: {gets} getReal "
+            f"({', '.join(f'{i} {k}' for i, k, _ in reads + [[*x, []] for x in late])}), "
+            f"{len(sets)} setReal ({', '.join(f'{s}->{d} {k}' for s, d, k in sets)}), "
             f"{len(plan['order'])} doStep")
 
 
@@ -217,7 +216,7 @@ def child_floor(args) -> dict:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from uvms_cosim.master import _callbacks, fmi_calls
+    from uvms_cosim.master import _callbacks
 
     plan = json.loads(args.plan)
     n = round(args.stop / STEP)
@@ -240,40 +239,71 @@ def child_floor(args) -> dict:
         vrs_in[inst] = [v.valueReference for v in md.modelVariables if v.causality == "input"]
         vrs_out[inst] = [v.valueReference for v in md.modelVariables
                          if v.causality == "output"]
-    calls = {inst: fmi_calls(fmu) for inst, fmu in fmus.items()}
-    used_in = {inst: 0 for inst in fmus}
-    used_out = {inst: 0 for inst in fmus}
-    exchange = []
-    for src, dst, _kind, count in plan["groups"]:
-        svr = vrs_out[src][used_out[src]:used_out[src] + count]
-        dvr = vrs_in[dst][used_in[dst]:used_in[dst] + count]
-        used_out[src] += count
-        used_in[dst] += count
-        buf = (ctypes.c_double * count)()
-        exchange.append((calls[src]["getReal"], fmus[src].component, _vr(svr), count, buf,
-                         calls[dst]["setReal"], fmus[dst].component, _vr(dvr)))
-    record = []
-    for inst, _kind, count in plan["records"]:
-        record.append((calls[inst]["getReal"], fmus[inst].component,
-                       _vr(vrs_out[inst][:count]), count, (ctypes.c_double * count)()))
-    steppers = [(calls[i]["doStep"], fmus[i].component) for i in plan["order"]]
+    reads, late, steppers = floor_calls(plan, fmus, vrs_in, vrs_out)
     t0, c0 = time.perf_counter(), time.thread_time()
-    for k in range(n + 1):
-        t = k * STEP
-        for get, sc, svr, nv, buf, set_, dc, dvr in exchange:
-            get(sc, svr, nv, buf)
-            set_(dc, dvr, nv, buf)
-        for get, c, vr, nv, buf in record:
-            get(c, vr, nv, buf)
-        if k == n:
-            break
-        for do_step, c in steppers:
-            do_step(c, t, STEP, 1)
+    if args.interleaved:
+        # The in-process loop, with the floor's calls of each step made just before
+        # the plant steps: what an FMU path costs at the least, interleaving included.
+        from uvms_cosim.closed_loop import simulate
+        from uvms_cosim.trajectory import SinusoidalTrajectory
+
+        plant = UvmsPlant()
+        plant_step = plant.step
+
+        def step_with_calls(t: float, h: float, u) -> None:
+            floor_step(reads, late, steppers, t, False)
+            plant_step(t, h, u)
+
+        plant.step = step_with_calls
+        simulate(plant, SinusoidalTrajectory(), NNController(), 0.0, args.stop, STEP)
+    else:
+        for k in range(n + 1):
+            floor_step(reads, late, steppers, k * STEP, k == n)
     t1, c1 = time.perf_counter(), time.thread_time()
     for fmu in fmus.values():
         fmu.terminate()
         fmu.freeInstance()
     return {"loop_wall": (t1 - t0) / n, "loop_cpu": (c1 - c0) / n}
+
+
+def floor_calls(plan: dict, fmus: dict, vrs_in: dict, vrs_out: dict):
+    """The plan's calls on the trivial FMUs: (reads, late, steppers).
+
+    Each read takes the first outputs of its FMU, each set the next unused inputs of
+    its destination, through the functions the master calls (``master.fmi_calls``).
+    """
+    from uvms_cosim.master import fmi_calls
+
+    calls = {inst: fmi_calls(fmu) for inst, fmu in fmus.items()}
+    used_in = {inst: 0 for inst in fmus}
+    reads = []
+    for inst, count, sends in plan["reads"]:
+        buf = (ctypes.c_double * count)()
+        targets = []
+        for dst, k in sends:
+            dvr = vrs_in[dst][used_in[dst]:used_in[dst] + k]
+            used_in[dst] += k
+            targets.append((calls[dst]["setReal"], fmus[dst].component, _vr(dvr), k,
+                            (ctypes.c_double * k)()))
+        reads.append((calls[inst]["getReal"], fmus[inst].component,
+                      _vr(vrs_out[inst][:count]), count, buf, targets))
+    late = [(calls[inst]["getReal"], fmus[inst].component, _vr(vrs_out[inst][:count]),
+             count, (ctypes.c_double * count)(), []) for inst, count in plan["late"]]
+    steppers = [(calls[i]["doStep"], fmus[i].component) for i in plan["order"]]
+    return reads, late, steppers
+
+
+def floor_step(reads, late, steppers, t: float, last: bool) -> None:
+    """One communication point of the floor: the gets and sets, then the doSteps."""
+    for get, c, vr, nv, buf, sends in reads:
+        get(c, vr, nv, buf)
+        for set_, dc, dvr, dn, dbuf in sends:
+            set_(dc, dvr, dn, dbuf)
+    for get, c, vr, nv, buf, _ in late:
+        get(c, vr, nv, buf)
+    if not last:
+        for do_step, c in steppers:
+            do_step(c, t, STEP, 1)
 
 
 def child_libcosim(args) -> dict:
@@ -307,7 +337,38 @@ def _vr(vrs: list[int]):
     return (ctypes.c_uint * len(vrs))(*vrs)
 
 
-CHILDREN = {"fmu": child_fmu, "floor": child_floor, "libcosim": child_libcosim}
+def child_inprocess(args) -> dict:
+    """One in-process paper loop (for the instruction counts)."""
+    wall = time_simulate(NNController, args.stop, STEP, 1)
+    return {"loop_wall": wall / round(args.stop / STEP)}
+
+
+CHILDREN = {"fmu": child_fmu, "floor": child_floor, "libcosim": child_libcosim,
+            "inprocess": child_inprocess}
+
+
+def instructions_per_step(kind: str, short: float, long: float, **options) -> float:
+    """Instructions per step of child ``kind`` under valgrind (callgrind).
+
+    The difference between a ``long`` and a ``short`` run, divided by the steps
+    between them, cancels the start (imports, loading, instantiation). The count does
+    not depend on the machine's load, unlike every time measured here; it misses what
+    costs time without instructions (cache misses, mispredicted branches).
+    """
+    counts = []
+    for stop in (short, long):
+        cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
+               sys.executable, __file__, "--child", kind, "--stop", str(stop)]
+        for key, value in options.items():
+            cmd += [f"--{key}"] if value is True else [f"--{key}", str(value)]
+        env = {**os.environ, "PYTHONHASHSEED": "0"}  # the same dict layouts in both runs
+        done = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        found = [line for line in done.stderr.splitlines() if "Collected :" in line]
+        if done.returncode != 0 or not found:
+            raise RuntimeError(f"valgrind on the {kind} child failed: "
+                               + (done.stderr.strip().splitlines() or ["?"])[-1])
+        counts.append(int(found[-1].split(":")[-1]))
+    return (counts[1] - counts[0]) / round((long - short) / STEP)
 
 
 def spawn(kind: str, repeats: int, **options) -> dict:
@@ -387,6 +448,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--stop", type=float, default=5.0, help="simulated time, s")
     parser.add_argument("--no-scaling", action="store_true",
                         help="skip the growth with simulated time and strips")
+    parser.add_argument("--instructions", action="store_true",
+                        help="also count instructions per step under valgrind (a few "
+                             "minutes): the figures without the machine's noise")
     parser.add_argument("--child", choices=sorted(CHILDREN), help=argparse.SUPPRESS)
     parser.add_argument("--fmu-dir", help=argparse.SUPPRESS)
     parser.add_argument("--scenario", default=str(SCENARIO), help=argparse.SUPPRESS)
@@ -395,6 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ssp", help=argparse.SUPPRESS)
     parser.add_argument("--total", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--interleaved", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         print(json.dumps(CHILDREN[args.child](args)))
@@ -435,13 +500,19 @@ def main(argv: list[str] | None = None) -> int:
         b: dict = {}
         c: dict = {}
         c_quiet: dict = {}
+        e: dict = {}
         per_round = []  # ((b) - (a))/(c) of each round, wall
+        b_over_e = []  # (b)/(e) of each round, wall
         for _ in range(args.repeats):
             a_round = time_simulate(NNController, args.stop, STEP, 1) / n
             a["wall"] = min(a["wall"], a_round)
             a["cpu"] = min(a["cpu"], time_simulate(NNController, args.stop, STEP, 1,
                                                    clock=time.thread_time) / n)
             b_round = spawn("fmu", 1, **{"fmu-dir": fmu_dir, "stop": args.stop})
+            e_round = spawn("floor", 1, **{"fmu-dir": floor_dir, "stop": args.stop,
+                                           "plan": json.dumps(plan), "interleaved": True})
+            b_over_e.append(b_round["loop_wall"] / e_round["loop_wall"])
+            _keep_best(e, e_round)
             c_round = spawn("floor", 1, **{"fmu-dir": floor_dir, "stop": args.stop,
                                            "plan": json.dumps(plan)})
             per_round.append((b_round["loop_wall"] - a_round) / c_round["loop_wall"])
@@ -470,6 +541,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"    the same, logging off        {us(c_quiet['loop_wall'])} "
               f"({us(c_quiet['loop_cpu']).strip()})   (pythonfmu's price of logging: "
               f"{us(c['loop_cpu'] - c_quiet['loop_cpu']).strip()} us/step)")
+        print(f"(e) (a) with the calls of (c)    {us(e['loop_wall'])} "
+              f"({us(e['loop_cpu']).strip()})   the in-process loop making the floor's "
+              "calls each step: the least an FMU path can cost")
         if isinstance(d, dict):
             print(f"(d) libcosim on the SSP, loop    {us(d['loop_wall'])} "
                   f"({us(d['loop_cpu']).strip()})")
@@ -484,13 +558,39 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(d, dict):
                 line += f", (d)/(b) = {d[key_b] / b[key_b]:.2f}"
             print(line)
+        print(f"    ((e) - (a))/(c) = {(e['loop_wall'] - a_wall) / c['loop_wall']:.2f} wall, "
+              f"{(e['loop_cpu'] - a_cpu) / c['loop_cpu']:.2f} CPU: the share of the ratio "
+              "that interleaving the physics with FMI calls costs by itself")
         print(f"    ((b) - (a))/(c) within each round (wall): median "
               f"{float(np.median(per_round)):.2f}, range {min(per_round):.2f}-"
               f"{max(per_round):.2f} over {len(per_round)} rounds")
+        print(f"    (b)/(e) within each round (wall): median {float(np.median(b_over_e)):.3f}, "
+              f"range {min(b_over_e):.3f}-{max(b_over_e):.3f}: the master's and the slaves' "
+              "own cost")
         rtf_loop = STEP / b["loop_wall"]
         rtf_total = args.stop / b["run_wall"]
         print(f"real-time factor of the paper run through FMUs: {rtf_total:.2f} "
               f"(whole run), {rtf_loop:.2f} (loop)   target >= {TARGETS['real-time factor']:g}")
+
+        if args.instructions:
+            if shutil.which("valgrind") is None:
+                print("instructions: valgrind is not installed")
+            else:
+                print("instructions per step (valgrind, 0.5 s against 2 s runs):")
+                plan_arg = {"fmu-dir": floor_dir, "plan": json.dumps(plan)}
+                count = {
+                    "a": instructions_per_step("inprocess", 0.5, 2.0),
+                    "b": instructions_per_step("fmu", 0.5, 2.0, **{"fmu-dir": fmu_dir}),
+                    "c": instructions_per_step("floor", 0.5, 2.0, **plan_arg),
+                    "e": instructions_per_step("floor", 0.5, 2.0, interleaved=True,
+                                               **plan_arg),
+                }
+                for key, label in (("a", "in-process paper loop"), ("b", "FMUs through the "
+                                   "master"), ("c", "floor"), ("e", "(a) with the calls of (c)")):
+                    print(f"    ({key}) {label:28s} {count[key] / 1e3:8.1f} k")
+                print(f"    ((b) - (a))/(c) = {(count['b'] - count['a']) / count['c']:.3f}, "
+                      f"((e) - (a))/(c) = {(count['e'] - count['a']) / count['c']:.3f}, "
+                      f"(b)/(e) = {count['b'] / count['e']:.3f}")
 
         if args.no_scaling:
             return 0
