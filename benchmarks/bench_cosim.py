@@ -338,9 +338,16 @@ def _vr(vrs: list[int]):
 
 
 def child_inprocess(args) -> dict:
-    """One in-process paper loop (for the instruction counts)."""
-    wall = time_simulate(NNController, args.stop, STEP, 1)
-    return {"loop_wall": wall / round(args.stop / STEP)}
+    """One in-process paper loop, in a fresh process as every other figure."""
+    from uvms_cosim.closed_loop import simulate
+    from uvms_cosim.trajectory import SinusoidalTrajectory
+
+    n = round(args.stop / STEP)
+    plant, trajectory, controller = UvmsPlant(), SinusoidalTrajectory(), NNController()
+    t0, c0 = time.perf_counter(), time.thread_time()
+    simulate(plant, trajectory, controller, 0.0, args.stop, STEP)
+    t1, c1 = time.perf_counter(), time.thread_time()
+    return {"loop_wall": (t1 - t0) / n, "loop_cpu": (c1 - c0) / n}
 
 
 CHILDREN = {"fmu": child_fmu, "floor": child_floor, "libcosim": child_libcosim,
@@ -462,8 +469,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--interleaved", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
-        print(json.dumps(CHILDREN[args.child](args)))
-        return 0
+        print(json.dumps(CHILDREN[args.child](args)), flush=True)
+        # Skip the interpreter's finalization: stock pythonfmu 0.7.0 FMUs (the floor's)
+        # free their interpreter state twice there and abort now and then; the
+        # measurement is done and printed.
+        sys.stderr.flush()
+        os._exit(0)
 
     from uvms_cosim.cli import prepare
     from uvms_cosim.fmu_build import build_fmus
@@ -496,7 +507,7 @@ def main(argv: list[str] | None = None) -> int:
             d = f"{type(exc).__name__}: {exc}"
         # Rounds of one run of each kind, so that a slow minute of a shared machine
         # hits all of them alike; the best of each over the rounds is kept.
-        a = {"wall": float("inf"), "cpu": float("inf")}
+        a: dict = {}
         b: dict = {}
         c: dict = {}
         c_quiet: dict = {}
@@ -504,10 +515,8 @@ def main(argv: list[str] | None = None) -> int:
         per_round = []  # ((b) - (a))/(c) of each round, wall
         b_over_e = []  # (b)/(e) of each round, wall
         for _ in range(args.repeats):
-            a_round = time_simulate(NNController, args.stop, STEP, 1) / n
-            a["wall"] = min(a["wall"], a_round)
-            a["cpu"] = min(a["cpu"], time_simulate(NNController, args.stop, STEP, 1,
-                                                   clock=time.thread_time) / n)
+            a_round = spawn("inprocess", 1, stop=args.stop)
+            _keep_best(a, a_round)
             b_round = spawn("fmu", 1, **{"fmu-dir": fmu_dir, "stop": args.stop})
             e_round = spawn("floor", 1, **{"fmu-dir": floor_dir, "stop": args.stop,
                                            "plan": json.dumps(plan), "interleaved": True})
@@ -515,7 +524,8 @@ def main(argv: list[str] | None = None) -> int:
             _keep_best(e, e_round)
             c_round = spawn("floor", 1, **{"fmu-dir": floor_dir, "stop": args.stop,
                                            "plan": json.dumps(plan)})
-            per_round.append((b_round["loop_wall"] - a_round) / c_round["loop_wall"])
+            per_round.append((b_round["loop_wall"] - a_round["loop_wall"])
+                             / c_round["loop_wall"])
             _keep_best(b, b_round)
             _keep_best(c, c_round)
             _keep_best(c_quiet, spawn("floor", 1, **{"fmu-dir": floor_dir, "stop": args.stop,
@@ -526,7 +536,7 @@ def main(argv: list[str] | None = None) -> int:
                     _keep_best(d, spawn("libcosim", 1, ssp=ssp, stop=args.stop, total=True))
                 except Exception as exc:  # libcosim may fail on this system
                     d = f"{type(exc).__name__}: {exc}"
-        a_wall, a_cpu = a["wall"], a["cpu"]
+        a_wall, a_cpu = a["loop_wall"], a["loop_cpu"]
 
         print(f"(a) in-process paper loop        {us(a_wall)} ({us(a_cpu).strip()})   "
               f"target <= {TARGETS['in-process us/step']:.0f}")

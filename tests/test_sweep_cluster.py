@@ -222,6 +222,37 @@ def test_a_killed_worker_loses_no_case(client, fmu_dir, scenarios, tmp_path, mon
     client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next test
 
 
+def test_a_case_whose_worker_dies_every_time_is_recorded_as_failed(client, fmu_dir, scenarios,
+                                                                   tmp_path):
+    # What an FMU that crashes its process (a segmentation fault) does to a sweep:
+    # every worker that runs the case dies. The scheduler gives up on the case after
+    # its allowed failures; the other cases finish.
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    spec = load_sweep(write_sweep(tmp_path, scenarios, "[seeds]\ncount = 3\n",
+                                  labels=("NN",)))
+    victim = expand_cases(spec)[1].case_id
+
+    class DieOnTheCase(WorkerPlugin):
+        def transition(self, key, start, finish, **kwargs):
+            if finish == "executing" and f"uvms-case-{victim}-" in str(key):
+                os._exit(1)
+
+    client.register_plugin(DieOnTheCase(), name="die-on-the-case")
+    try:
+        outcome = run_sweep(spec, tmp_path / "out", client=client, fmu_dir=fmu_dir,
+                            progress_stream=None)
+    finally:
+        client.unregister_worker_plugin("die-on-the-case")
+    assert (outcome.total, outcome.done, outcome.failed, outcome.pending) == (3, 2, 1, 0)
+    rows = results(tmp_path / "out")
+    assert rows[victim].status == "failed" and rows[victim].metrics is None
+    assert rows[victim].error.startswith("the worker process died while running this case, "
+                                         "several times (a crashing FMU?): ")
+    assert all(r.status == "done" for cid, r in rows.items() if cid != victim)
+    client.wait_for_workers(2, timeout=60)  # the nannies restart them for the next test
+
+
 def self_signed(folder: Path) -> tuple[str, str]:
     """(certificate, key) PEM files of a throw-away self-signed certificate."""
     cert, key = folder / "cert.pem", folder / "key.pem"

@@ -115,10 +115,11 @@ class ComponentSlave(Fmi2Slave):
                           for t, vrs in self._of_type.items()}
         self._param_vrs = [vr for vr, v in enumerate(variables) if v.causality == "parameter"]
         self._output_vrs = [self.index[name] for name in self.OUTPUTS]
-        # The per-step calls test against these directly (see get_real, set_real).
         self._real_vrs = self._of_type["Real"]
         self._real_inputs = self._inputs & self._real_vrs
         self._output_slice = _block(self.index, list(self.OUTPUTS), f"outputs of {decl.name}")
+        # Checked plans of the Real get/set calls, by their list of value references
+        # (see get_real, set_real).
         self._real_get_plans: dict[tuple[int, ...], tuple[slice | list[int], bool]] = {}
         self._real_set_plans: dict[tuple[int, ...], slice | list[int]] = {}
         self._feedthrough = decl.direct_feedthrough
