@@ -226,10 +226,11 @@ def test_a_case_whose_worker_dies_every_time_is_recorded_as_failed(client, fmu_d
                                                                    tmp_path):
     # What an FMU that crashes its process (a segmentation fault) does to a sweep:
     # every worker that runs the case dies. The scheduler gives up on the case after
-    # its allowed failures; the other cases finish.
+    # its allowed failures, and on the cases queued on the same workers too; those
+    # get a run alone at the end, and finish.
     from distributed.diagnostics.plugin import WorkerPlugin
 
-    spec = load_sweep(write_sweep(tmp_path, scenarios, "[seeds]\ncount = 3\n",
+    spec = load_sweep(write_sweep(tmp_path, scenarios, "[seeds]\ncount = 5\n",
                                   labels=("NN",)))
     victim = expand_cases(spec)[1].case_id
 
@@ -244,8 +245,9 @@ def test_a_case_whose_worker_dies_every_time_is_recorded_as_failed(client, fmu_d
                             progress_stream=None)
     finally:
         client.unregister_worker_plugin("die-on-the-case")
-    assert (outcome.total, outcome.done, outcome.failed, outcome.pending) == (3, 2, 1, 0)
+    assert (outcome.total, outcome.done, outcome.failed, outcome.pending) == (5, 4, 1, 0)
     rows = results(tmp_path / "out")
+    assert all(r.runs == 1 for r in rows.values())
     assert rows[victim].status == "failed" and rows[victim].metrics is None
     assert rows[victim].error.startswith("the worker process died while running this case, "
                                          "several times (a crashing FMU?): ")

@@ -990,39 +990,60 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
 
 def _drive(client, shipment, todo: Sequence[Case], store: SweepStore,
            bar: Progress) -> int:
-    """Submit the cases, record each result as it completes; return how many ran."""
-    from distributed import as_completed
+    """Submit the cases, record each result as it completes; return how many ran.
+
+    A case that the scheduler gave up on because the workers running it died (a
+    crashing FMU) runs once more at the end, alone on the cluster: a worker that
+    dies takes down every case queued on it, so a case may have been condemned only
+    for sharing workers with a crashing one. Alone, only a crashing case dies again.
+    """
+    from distributed import as_completed, wait
     from distributed.scheduler import KilledWorker
 
     client.register_plugin(shipment, name=shipment.name)
     # Keys unique to this run: a key of a run that was just cancelled (Ctrl-C, then
     # --resume on the same cluster) may still be held by the scheduler.
     run = os.urandom(4).hex()
-    futures = {client.submit(execute_case, case_payload(c, shipment.digest),
-                             key=f"uvms-case-{c.case_id}-{run}", pure=False): c.case_id
-               for c in todo}
+    cases = {c.case_id: c for c in todo}
+
+    def submit(cid: str, suffix: str = ""):
+        return client.submit(execute_case, case_payload(cases[cid], shipment.digest),
+                             key=f"uvms-case-{cid}-{run}{suffix}", pure=False)
+
     ran = 0
+    suspects: list[str] = []
+
+    def record(cid: str, future, final: bool) -> None:
+        nonlocal ran
+        try:
+            result = future.result()
+        except KilledWorker as exc:
+            if not final:
+                suspects.append(cid)
+                return
+            store.record(cid, "failed", error="the worker process died while running "
+                         f"this case, several times (a crashing FMU?): {exc}")
+            bar.update(True)
+            ran += 1
+            return
+        except Exception:  # lost with the cluster: stays pending for --resume
+            return
+        finally:
+            future.release()
+        store.record(cid, result["status"], result["metrics"], result["error"],
+                     result["worker"], result["run_time"])
+        ran += 1
+        bar.update(result["status"] == "failed")
+
+    futures = {submit(cid): cid for cid in cases}
     try:
         for future in as_completed(futures):
-            cid = futures[future]
-            try:
-                result = future.result()
-            except KilledWorker as exc:
-                # The scheduler gives up on a case after several workers died
-                # running it: a crashing FMU, not bad luck.
-                store.record(cid, "failed", error="the worker process died while running "
-                             f"this case, several times (a crashing FMU?): {exc}")
-                bar.update(True)
-                ran += 1
-                continue
-            except Exception:  # lost with the cluster: stays pending for --resume
-                continue
-            finally:
-                future.release()
-            store.record(cid, result["status"], result["metrics"], result["error"],
-                         result["worker"], result["run_time"])
-            ran += 1
-            bar.update(result["status"] == "failed")
+            record(futures[future], future, final=False)
+        for cid in suspects:
+            future = submit(cid, "-alone")
+            futures = {future: cid}
+            wait(future)  # does not raise: record() reads the outcome
+            record(cid, future, final=True)
     except KeyboardInterrupt:
         client.cancel(list(futures))
         raise SweepInterruptedError(f"interrupted after {ran} cases; every finished case "
