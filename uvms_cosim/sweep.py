@@ -993,9 +993,10 @@ def _drive(client, shipment, todo: Sequence[Case], store: SweepStore,
     """Submit the cases, record each result as it completes; return how many ran.
 
     A case that the scheduler gave up on because the workers running it died (a
-    crashing FMU) runs once more at the end, alone on the cluster: a worker that
-    dies takes down every case queued on it, so a case may have been condemned only
-    for sharing workers with a crashing one. Alone, only a crashing case dies again.
+    crashing FMU) runs once more at the end, with no other case of the sweep
+    running: a worker that dies takes down every case queued on it, so a case may
+    have been condemned only for sharing workers with a crashing one. Alone, only a
+    crashing case dies again.
     """
     from distributed import as_completed, wait
     from distributed.scheduler import KilledWorker
