@@ -6,6 +6,7 @@ the process that loads them.
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
@@ -229,20 +230,10 @@ parameters = {{ u = 1.0, fail_at = 4 }}
 
 
 def test_progress_line():
-    class Stream:
-        def __init__(self):
-            self.text = ""
-
-        def write(self, s):
-            self.text += s
-
-        def flush(self):
-            pass
-
-    stream = Stream()
+    stream = io.StringIO()
     bar = Progress("run", 0.0, 1e-3, stream=stream, period=0.0)
     bar(2500, 5000)
-    line = stream.text.strip()
+    line = stream.getvalue().strip()
     assert line.startswith("run [###############...............] t = 2.500 s  50.0% ")
     assert line.endswith("x real time")
 
