@@ -407,7 +407,7 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
         steppers = [(instances[i].fmu.fmi2DoStep, instances[i].fmu.component, i)
                     for i in order]
         rows, done, partial = _loop(reads, late, copies, steppers, exp.start, h, n,
-                                    algorithm == "jacobi", progress, instances, log)
+                                    plan.jacobi, progress, instances, log)
         wall = _time.perf_counter() - wall0
         data = np.empty((rows, len(system.record)))
         for cols, arr in arrays:
@@ -525,6 +525,8 @@ def step_plan(system: System, algorithm: str = "gauss-seidel") -> StepPlan:
     for inst, var in system.record:
         recorded.setdefault((inst, system.models[inst].variables[var].type), []).append(var)
 
+    by_destination = sorted(groups.items(), key=lambda item: position[item[0][1]])
+
     offsets = dict.fromkeys(_C_TYPES, 0)
     where: dict[tuple[str, str], tuple[str, int]] = {}
     reads: list[Read] = []
@@ -534,8 +536,7 @@ def step_plan(system: System, algorithm: str = "gauss-seidel") -> StepPlan:
         for kind in _C_TYPES:
             variables: list[str] = []
             sends = []
-            for (src, dst, k), conns in sorted(groups.items(),
-                                               key=lambda item: position[item[0][1]]):
+            for (src, dst, k), conns in by_destination:
                 if src == inst and k == kind:
                     sends.append(Send(dst, len(variables), tuple(c.dst_var for c in conns)))
                     variables += [c.src_var for c in conns]
@@ -668,7 +669,7 @@ def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi:
                 else:
                     arr[k] = whole[positions]
             if jacobi:
-                phase = "exchange"
+                phase = "set"
                 for _get, _sc, _svr, _nv, _buf, src, sends in reads:  # noqa: B007
                     for set_, dc, dvr, dn, dbuf, dst in sends:  # noqa: B007
                         set_(dc, dvr, dn, dbuf)
@@ -684,8 +685,8 @@ def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi:
     except Exception as exc:
         # The loop variables src, dst and inst still name the component that failed.
         function = getattr(exc, "function", "") or ""
-        if phase == "exchange":
-            inst = dst if function.startswith("fmi2Set") else src
+        if phase in ("exchange", "set"):
+            inst = dst if phase == "set" or function.startswith("fmi2Set") else src
             what = "exchanging values failed"
         elif phase == "record":
             what = "reading the recorded outputs failed"
