@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
-from uvms_cosim.closed_loop import simulate
-from uvms_cosim.controllers import NNController, PDController
-from uvms_cosim.plant import UvmsPlant
-from uvms_cosim.trajectory import SinusoidalTrajectory
+from uvms_cosim.model.closed_loop import simulate
+from uvms_cosim.model.controllers import NNController, PDController
+from uvms_cosim.model.plant import UvmsPlant
+from uvms_cosim.model.trajectory import SinusoidalTrajectory
 
 TARGET_US = 100.0
 PHASES = ("plant step", "NN output", "NN weight step", "recording", "reference")

@@ -51,10 +51,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_core import time_simulate  # noqa: E402
 
-from uvms_cosim.controllers import NNController  # noqa: E402
-from uvms_cosim.declarations import COMPONENTS  # noqa: E402
-from uvms_cosim.parameters import PlantParameters  # noqa: E402
-from uvms_cosim.plant import UvmsPlant  # noqa: E402
+from uvms_cosim.fmi.declarations import COMPONENTS  # noqa: E402
+from uvms_cosim.model.controllers import NNController  # noqa: E402
+from uvms_cosim.model.parameters import PlantParameters  # noqa: E402
+from uvms_cosim.model.plant import UvmsPlant  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "scenarios" / "paper-nn.toml"
@@ -154,7 +154,7 @@ def call_plan(system) -> dict:
     reads: [instance, values read, [[destination, values set], ...]], in call order;
     late: [instance, values read]; order: the doStep order.
     """
-    from uvms_cosim.master import step_plan
+    from uvms_cosim.cosim.master import step_plan
 
     plan = step_plan(system)
     return {
@@ -180,8 +180,8 @@ def describe_plan(plan: dict) -> str:
 # --------------------------------------------------------------------------- children
 def child_fmu(args) -> dict:
     """One run of the scenario through ``master.run``; timings of the loop and total."""
-    from uvms_cosim.cli import prepare
-    from uvms_cosim.master import run
+    from uvms_cosim.cosim.master import run
+    from uvms_cosim.cosim.service import prepare
 
     prepared = prepare(str(args.scenario), args.set or [], fmu_dir=Path(args.fmu_dir),
                        build_missing=False)
@@ -216,7 +216,7 @@ def child_floor(args) -> dict:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from uvms_cosim.master import _callbacks
+    from uvms_cosim.cosim.master import host_callbacks
 
     plan = json.loads(args.plan)
     n = round(args.stop / STEP)
@@ -231,7 +231,7 @@ def child_floor(args) -> dict:
         if args.quiet:
             fmu.instantiate()
         else:  # as the master instantiates: its logger, logging on
-            fmu.instantiate(callbacks=_callbacks(), loggingOn=True)
+            fmu.instantiate(callbacks=host_callbacks(), loggingOn=True)
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
@@ -244,8 +244,8 @@ def child_floor(args) -> dict:
     if args.interleaved:
         # The in-process loop, with the floor's calls of each step made just before
         # the plant steps: what an FMU path costs at the least, interleaving included.
-        from uvms_cosim.closed_loop import simulate
-        from uvms_cosim.trajectory import SinusoidalTrajectory
+        from uvms_cosim.model.closed_loop import simulate
+        from uvms_cosim.model.trajectory import SinusoidalTrajectory
 
         plant = UvmsPlant()
         plant_step = plant.step
@@ -272,7 +272,7 @@ def floor_calls(plan: dict, fmus: dict, vrs_in: dict, vrs_out: dict):
     Each read takes the first outputs of its FMU, each set the next unused inputs of
     its destination, through the functions the master calls (``master.fmi_calls``).
     """
-    from uvms_cosim.master import fmi_calls
+    from uvms_cosim.cosim.master import fmi_calls
 
     calls = {inst: fmi_calls(fmu) for inst, fmu in fmus.items()}
     used_in = {inst: 0 for inst in fmus}
@@ -314,7 +314,7 @@ def child_libcosim(args) -> dict:
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-    from uvms_cosim.libcosim_run import run_libcosim
+    from uvms_cosim.export.libcosim_run import run_libcosim
 
     log_output_level(CosimLogLevel.WARNING)
     n = round(args.stop / STEP)
@@ -339,8 +339,8 @@ def _vr(vrs: list[int]):
 
 def child_inprocess(args) -> dict:
     """One in-process paper loop, in a fresh process as every other figure."""
-    from uvms_cosim.closed_loop import simulate
-    from uvms_cosim.trajectory import SinusoidalTrajectory
+    from uvms_cosim.model.closed_loop import simulate
+    from uvms_cosim.model.trajectory import SinusoidalTrajectory
 
     n = round(args.stop / STEP)
     plant, trajectory, controller = UvmsPlant(), SinusoidalTrajectory(), NNController()
@@ -421,8 +421,8 @@ def linear_fit(x: list[float], y: list[float]) -> tuple[float, float, float]:
 
 def strip_usage(strips: int, stop: float) -> float:
     """Fraction of link-3 drag evaluations of the paper loop that use the strip rule."""
-    from uvms_cosim.closed_loop import simulate
-    from uvms_cosim.trajectory import SinusoidalTrajectory
+    from uvms_cosim.model.closed_loop import simulate
+    from uvms_cosim.model.trajectory import SinusoidalTrajectory
 
     plant = UvmsPlant(_plant_params(strips))
     controller = NNController()
@@ -476,8 +476,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.flush()
         os._exit(0)
 
-    from uvms_cosim.cli import prepare
-    from uvms_cosim.fmu_build import build_fmus
+    from uvms_cosim.cosim.service import prepare
+    from uvms_cosim.fmi.build import build_fmus
 
     print(machine())
     n = round(args.stop / STEP)
@@ -500,7 +500,7 @@ def main(argv: list[str] | None = None) -> int:
         ssp: Path | None = None
         d: dict | str = {}
         try:
-            from uvms_cosim.ssp import export
+            from uvms_cosim.export.ssp import export
 
             ssp = export(SCENARIO, tmp / "paper-nn.ssp", fmu_dir=fmu_dir)
         except Exception as exc:  # the SSP export may not be usable here

@@ -23,8 +23,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from uvms_cosim.sweep import dask_client, load_sweep, run_sweep
-from uvms_cosim.sweep_store import SweepStore
+from uvms_cosim.studies.sweep import dask_client, load_sweep, run_sweep
+from uvms_cosim.studies.sweep_store import SweepStore
 
 REPO = Path(__file__).resolve().parents[1]
 

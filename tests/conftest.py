@@ -13,7 +13,7 @@ GUARD = os.environ.get("UVMS_COSIM_NO_GUARD") != "1"
 """Build with the FMI guard layer when it exists (set UVMS_COSIM_NO_GUARD=1 to test
 pythonfmu's bare binary)."""
 
-_BUILD = ("import sys; from pathlib import Path; from uvms_cosim.fmu_build import build_fmus; "
+_BUILD = ("import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
           "build_fmus(Path(sys.argv[1]), guard=sys.argv[2] == '1')")
 
 
@@ -23,7 +23,7 @@ def build_in_child(out: Path, guard: bool = GUARD) -> dict[str, Path]:
     In a child, because once an FMU has run in a process, "pythonfmu" there names the
     copy embedded in that FMU's resources, which has no binaries to pack.
     """
-    from uvms_cosim.declarations import COMPONENTS
+    from uvms_cosim.fmi.declarations import COMPONENTS
 
     subprocess.run([sys.executable, "-c", _BUILD, str(out), "1" if guard else "0"],
                    check=True, capture_output=True, timeout=900)

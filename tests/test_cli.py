@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uvms_cosim.cli import Progress, execute, prepare
+from uvms_cosim.cosim.progress import Progress
+from uvms_cosim.cosim.service import execute, prepare
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"

@@ -9,24 +9,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
 import subprocess
 import sys
-import tempfile
 import time as _time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
+from .cosim.master import InitializationError, RunResult
+from .cosim.output import Staging, read_csv, write_csv, write_json
+from .cosim.scenario import ALGORITHMS, ScenarioError
+from .cosim.service import DEFAULT_FMU_DIR, Prepared, build_missing, execute, prepare
+from .studies.figures import Curves, write_figures
+from .studies.metrics import metrics_table
+from .studies.run_metrics import pulse_of, run_metrics
 
-from .figures import Curves, write_figures
-from .master import AlgebraicLoopError, InitializationError, RunResult, exchange_order, run
-from .metrics import PULSE, compute_metrics, metrics_table
-from .scenario import ALGORITHMS, ScenarioError, System, load_models, load_scenario, resolve
-
-DEFAULT_FMU_DIR = Path("build/fmus")
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 
@@ -36,39 +32,21 @@ class CommandError(Exception):
 
 
 # --------------------------------------------------------------------------- FMUs
-def _builder() -> Callable:
-    """The FMU build function, imported only when needed."""
-    import importlib
-
-    for module in ("uvms_cosim.fmu_build", "uvms_cosim.fmu"):
-        try:
-            found = importlib.import_module(module)
-        except ImportError:
-            continue
-        if hasattr(found, "build_fmus"):
-            return found.build_fmus
-    raise CommandError("this installation cannot build FMUs: no build_fmus function in "
-                       "uvms_cosim.fmu_build or uvms_cosim.fmu")
-
-
 def build_command(out: Path) -> int:
     """``uvms-cosim build``: build every built-in FMU into ``out``."""
-    for path in _builder()(Path(out)):
+    from .fmi.build import build_fmus
+
+    for path in build_fmus(Path(out)):
         print(path)
     return 0
 
 
-def _build_missing(names: Sequence[str], fmu_dir: Path) -> None:
-    print(f"building {', '.join(names)} into {fmu_dir}", file=sys.stderr)
-    _builder()(Path(fmu_dir), list(names))
-
-
 def validate_command(fmus: Sequence[str], fmu_dir: Path) -> int:
     """``uvms-cosim validate``: check FMUs; returns the number of problems (at most 125)."""
-    from . import validate
+    from .fmi import validate
 
     try:
-        paths = validate.resolve_fmus(fmus, fmu_dir, _build_missing)
+        paths = validate.resolve_fmus(fmus, fmu_dir, build_missing)
     except FileNotFoundError as exc:
         raise CommandError(str(exc)) from None
     reports = validate.validate_fmus(paths, lambda text: print(text, file=sys.stderr))
@@ -79,178 +57,7 @@ def validate_command(fmus: Sequence[str], fmu_dir: Path) -> int:
     return validate.exit_code(reports)
 
 
-# --------------------------------------------------------------------------- progress
-class Progress:
-    """Simulated time, % and real-time factor on stderr.
-
-    On a terminal one line is redrawn (at most 10 times a second); otherwise a line is
-    printed every ``period`` seconds of wall time, so logs stay short.
-    """
-
-    def __init__(self, label: str, start: float, step: float, stream=None,
-                 period: float = 10.0) -> None:
-        self.label = label
-        self.start = start
-        self.step = step
-        self.stream = stream if stream is not None else sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.period = period
-        self.t0 = _time.perf_counter()
-        self.last = self.t0
-        self.drawn = False
-
-    def line(self, k: int, n: int) -> str:
-        wall = _time.perf_counter() - self.t0
-        sim = k * self.step
-        rtf = sim / wall if wall > 0 else float("inf")
-        width = 30
-        filled = int(width * k / n) if n else width
-        bar = "#" * filled + "." * (width - filled)
-        return (f"{self.label} [{bar}] t = {self.start + sim:.3f} s {100.0 * k / n:5.1f}% "
-                f"{rtf:.2f}x real time")
-
-    def __call__(self, k: int, n: int) -> None:
-        now = _time.perf_counter()
-        if self.tty:
-            if now - self.last >= 0.1 or k == n:
-                self.stream.write("\r" + self.line(k, n))
-                self.stream.flush()
-                self.drawn = True
-                self.last = now
-        elif now - self.last >= self.period:
-            self.stream.write(self.line(k, n) + "\n")
-            self.last = now
-
-    def close(self) -> None:
-        if self.drawn:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
 # --------------------------------------------------------------------------- running
-@dataclass
-class Prepared:
-    """A scenario checked and ready to run."""
-
-    system: System
-    algorithm: str
-    in_process: bool
-
-
-def prepare(scenario_file: str, overrides: Sequence[str] = (), in_process: bool = False,
-            algorithm: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
-            build_missing: bool = True) -> Prepared:
-    """Load and check a scenario against its FMUs (or the declarations, in process).
-
-    Raises
-    ------
-    ScenarioError
-        For any problem with the scenario, its FMUs or the overrides.
-    """
-    scenario = load_scenario(scenario_file)
-    if in_process:
-        from .in_process import builtin_models, check
-
-        models = builtin_models(scenario)
-    else:
-        models = load_models(scenario, fmu_dir, _build_missing if build_missing else None)
-    system = resolve(scenario, models, overrides)
-    try:
-        exchange_order(system.models, system.connections)
-    except AlgebraicLoopError as exc:
-        raise ScenarioError(scenario.file, "connections", str(exc)) from None
-    chosen = algorithm or scenario.experiment.algorithm
-    if in_process:
-        check(system, chosen)
-    return Prepared(system, chosen, in_process)
-
-
-def execute(prepared: Prepared, progress: bool = True) -> RunResult:
-    """Run a prepared scenario through the master or in process."""
-    system = prepared.system
-    exp = system.experiment
-    bar = Progress(system.scenario.name, exp.start, exp.step) if progress else None
-    try:
-        if prepared.in_process:
-            from .in_process import run_in_process
-
-            return run_in_process(system, bar, prepared.algorithm)
-        return run(system, bar, prepared.algorithm)
-    finally:
-        if bar is not None:
-            bar.close()
-
-
-def pulse_of(system: System) -> tuple[float, float]:
-    """(start, stop) of the end-effector pulse from the plant's parameters, s."""
-    inst = system.roles.get("q", (None, ""))[0]
-    if inst is None:
-        return PULSE
-    model = system.models[inst]
-    out = []
-    for name, default in zip(("pulse_start", "pulse_stop"), PULSE):
-        v = model.variables.get(name)
-        value = system.values[inst].get(name, v.start if v is not None else None)
-        out.append(float(value) if isinstance(value, int | float) else default)
-    return out[0], out[1]
-
-
-def run_metrics(prepared: Prepared, result: RunResult, overrides: Sequence[str]) -> dict:
-    """metrics.json of one run."""
-    system = prepared.system
-    signals = result.signals()
-    metrics = compute_metrics(result.time, signals, system.roles, pulse_of(system))
-    simulated = float(result.time[-1] - result.time[0]) if len(result.time) else 0.0
-    metrics.update(
-        scenario=system.scenario.name,
-        scenario_file=str(system.scenario.file),
-        description=system.scenario.description,
-        overrides=list(overrides),
-        mode="in-process" if prepared.in_process else "fmi",
-        algorithm=prepared.algorithm,
-        start=system.experiment.start, stop=system.experiment.stop,
-        step=system.experiment.step,
-        steps=result.steps,
-        wall_time=result.wall_time,
-        realtime_factor=simulated / result.wall_time if result.wall_time > 0 else None,
-        partial=result.partial,
-    )
-    return metrics
-
-
-def write_csv(path: Path, result: RunResult) -> None:
-    """results.csv: ``time`` then one column per recorded variable, full precision."""
-    table = np.column_stack([result.time, result.data]) if result.data.size else \
-        result.time[:, None]
-    header = ",".join(["time", *result.columns])
-    np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.17g")
-
-
-def _json(path: Path, data) -> None:
-    path.write_text(json.dumps(data, indent=2, allow_nan=True) + "\n", encoding="utf-8")
-
-
-class _Staging:
-    """A temporary folder next to ``out`` that replaces ``out`` on :meth:`commit`."""
-
-    def __init__(self, out: Path) -> None:
-        self.out = Path(out)
-        self.out.parent.mkdir(parents=True, exist_ok=True)
-        self.path = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.", dir=self.out.parent))
-
-    def commit(self) -> None:
-        old = None
-        if self.out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.old.", dir=self.out.parent))
-            os.replace(self.out, old / "previous")
-        os.replace(self.path, self.out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-
-    def discard(self) -> None:
-        shutil.rmtree(self.path, ignore_errors=True)
-
-
 def _report_partial(name: str, result: RunResult) -> None:
     if result.partial:
         print(f"uvms-cosim: {name}: run failed at t = {result.partial['time']:.6g} s, "
@@ -260,7 +67,7 @@ def _report_partial(name: str, result: RunResult) -> None:
 def _write_run(folder: Path, prepared: Prepared, result: RunResult, metrics: dict,
                figures: bool) -> None:
     write_csv(folder / "results.csv", result)
-    _json(folder / "metrics.json", metrics)
+    write_json(folder / "metrics.json", metrics)
     if figures and len(result.time):
         write_figures(folder, [_curves(prepared, result)])
 
@@ -279,7 +86,7 @@ def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_pr
     result = _execute(prepared, progress)
     out = Path(out) if out is not None else Path("results") / Path(scenario).stem
     metrics = run_metrics(prepared, result, overrides)
-    staging = _Staging(out)
+    staging = Staging(out)
     try:
         _write_run(staging.path, prepared, result, metrics, figures)
         staging.commit()
@@ -297,14 +104,6 @@ def _execute(prepared: Prepared, progress: bool) -> RunResult:
         return execute(prepared, progress)
     except InitializationError as exc:
         raise ScenarioError(prepared.system.scenario.file, None, str(exc)) from None
-
-
-def _read_csv(path: Path) -> tuple[np.ndarray, list[str], np.ndarray]:
-    """(time, columns, data) of a results.csv."""
-    with open(path, encoding="utf-8") as f:
-        columns = f.readline().strip().split(",")
-    table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return table[:, 0], columns[1:], table[:, 1:]
 
 
 def _child_command(scenario: str, out: Path, overrides: Sequence[str], in_process: bool,
@@ -371,7 +170,7 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
             label, k = f"{p.system.scenario.name}-{k}", k + 1
         labels.append(label)
     out = Path(out) if out is not None else Path("results") / "compare"
-    staging = _Staging(out)
+    staging = Staging(out)
     try:
         commands = [_child_command(s, staging.path / label, overrides, in_process, algorithm,
                                    fmu_dir) for s, label in zip(scenarios, labels)]
@@ -390,12 +189,12 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
         for label, p in zip(labels, prepared):
             folder = staging.path / label
             metrics.append(json.loads((folder / "metrics.json").read_text(encoding="utf-8")))
-            time, columns, data = _read_csv(folder / "results.csv")
+            time, columns, data = read_csv(folder / "results.csv")
             signals = {c: data[:, j] for j, c in enumerate(columns)}
             curves.append(Curves(label, time, signals, p.system.roles, pulse_of(p.system)))
         table = metrics_table(list(zip(labels, metrics)))
         (staging.path / "metrics.md").write_text(table + "\n", encoding="utf-8")
-        _json(staging.path / "metrics.json", {"scenarios": labels,
+        write_json(staging.path / "metrics.json", {"scenarios": labels,
                                               "metrics": dict(zip(labels, metrics))})
         if figures:
             write_figures(staging.path, [c for c in curves if len(c.time)])
@@ -415,6 +214,18 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
 
 
 # --------------------------------------------------------------------------- argparse
+def _set_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="INSTANCE.VAR=VALUE",
+                   help="override a parameter (repeatable), e.g. plant.m[3]=3")
+
+
+def _fmu_dir_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, metavar="DIR",
+                   help="folder of the built-in FMUs, built there when missing "
+                        "(default: build/fmus)")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="uvms-cosim",
@@ -423,16 +234,12 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def run_options(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--set", dest="overrides", action="append", default=[],
-                       metavar="INSTANCE.VAR=VALUE",
-                       help="override a parameter (repeatable), e.g. plant.m[3]=3")
+        _set_option(p)
         p.add_argument("--in-process", action="store_true",
                        help="run the components as plain Python objects, without FMI")
         p.add_argument("--algorithm", choices=ALGORITHMS,
                        help="communication algorithm (default: the scenario's)")
-        p.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
-                       help="folder of the built-in FMUs, built there when missing "
-                            "(default: build/fmus)")
+        _fmu_dir_option(p)
         p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -459,12 +266,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, metavar="DIR",
                    help="output folder (default: build/fmus)")
     _validate_parser(sub)
-    # These commands live in their own modules, which parse and report for themselves.
-    from .ssp import add_export_ssp_parser
-    from .sweep import add_sweep_parser
-
-    add_export_ssp_parser(sub)
-    add_sweep_parser(sub)
+    _export_ssp_parser(sub)
+    _sweep_parser(sub)
     return parser
 
 
@@ -480,9 +283,113 @@ def _validate_parser(sub) -> None:
     p.add_argument("fmus", nargs="*", metavar="FMU",
                    help="a built-in FMU name or a path to an .fmu (default: the four "
                         "built-in FMUs)")
-    p.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR,
-                   help="folder of the built-in FMUs, built there when missing "
-                        "(default: build/fmus)")
+    _fmu_dir_option(p)
+
+
+def _export_ssp_parser(sub) -> None:
+    p = sub.add_parser(
+        "export-ssp", help="export a scenario as an SSP archive (or an OSP structure)",
+        description="Write the scenario's system as an SSP 1.0 archive: SystemStructure.ssd "
+                    "with the components, their parameter values, the connections and the "
+                    "default experiment (with the step for OSP libcosim), and the FMUs "
+                    "under resources/.")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file (.toml)")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE",
+                   help="the .ssp file to write; with --osp a folder (or a .zip)")
+    p.add_argument("--osp", action="store_true",
+                   help="write OspSystemStructure.xml and the FMUs into the folder --out")
+    _set_option(p)
+    _fmu_dir_option(p)
+
+
+def export_ssp_command(scenario: str, out: Path, osp: bool, overrides: Sequence[str],
+                       fmu_dir: Path) -> int:
+    """``uvms-cosim export-ssp``: the scenario as an SSP archive or an OSP folder."""
+    from .export.ssp import export
+
+    out = Path(out)
+    if not osp and out.suffix != ".ssp":
+        raise CommandError(f"--out {out}: expected a file name ending in .ssp")
+    try:
+        written = export(scenario, out, osp=osp, overrides=overrides, fmu_dir=fmu_dir,
+                         build=build_missing)
+    except OSError as exc:
+        raise CommandError(str(exc)) from None
+    print(written)
+    return 0
+
+
+def _sweep_parser(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="run a Monte Carlo / parameter sweep on Dask",
+        description="Run every case of a sweep file on a Dask cluster (a loopback "
+                    "LocalCluster by default) and write a SQLite store, a CSV table, "
+                    "summaries, box plots and each scenario's worst case.")
+    p.add_argument("sweep", type=Path, help="the sweep file (TOML)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="worker processes of the local cluster (default: the cores)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://host:8786 or "
+                            "tls://host:8786")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default: results/sweep-<name>)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the sweep in DIR; finished cases are not run again")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="with --resume, run the failed cases again as well")
+    _fmu_dir_option(p)
+    p.add_argument("--tls-ca-file", default=None, help="CA certificate of a TLS cluster")
+    p.add_argument("--tls-cert", default=None, help="this client's TLS certificate")
+    p.add_argument("--tls-key", default=None, help="this client's TLS private key")
+
+
+def sweep_command(args: argparse.Namespace) -> int:
+    """``uvms-cosim sweep``; returns the exit code.
+
+    0 when every case finished without error, 1 when some cases failed, 2 for a bad
+    sweep file or output folder, 3 when cases were left unrun (lost cluster), 130
+    when interrupted.
+    """
+    from .studies.sweep import (
+        SweepError,
+        SweepInterruptedError,
+        load_sweep,
+        run_sweep,
+        tls_security,
+    )
+    from .studies.sweep_store import StoreError
+
+    if args.workers is not None and args.workers < 1:
+        print("uvms-cosim sweep: --workers must be >= 1", file=sys.stderr)
+        return 2
+    if args.retry_failed and not args.resume:
+        print("uvms-cosim sweep: --retry-failed needs --resume", file=sys.stderr)
+        return 2
+    try:
+        security = tls_security(args.tls_ca_file, args.tls_cert, args.tls_key)
+        spec = load_sweep(args.sweep)
+        out = args.out or Path("results") / f"sweep-{spec.name}"
+        outcome = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
+                            security=security, resume=args.resume,
+                            retry_failed=args.retry_failed, fmu_dir=args.fmu_dir)
+    except (SweepError, StoreError, ValueError) as exc:
+        print(f"uvms-cosim sweep: {exc}", file=sys.stderr)
+        return 2
+    except SweepInterruptedError as exc:
+        print(f"\nuvms-cosim sweep: {exc}", file=sys.stderr)
+        return 130
+    except OSError as exc:  # the scheduler is unreachable (TimeoutError is an OSError)
+        print(f"uvms-cosim sweep: cannot use the cluster: {exc}; the store keeps every "
+              "finished case, continue with --resume", file=sys.stderr)
+        return 3
+    print(f"{outcome.total} cases: {outcome.done} done, {outcome.failed} failed, "
+          f"{outcome.pending} not run ({outcome.ran} run now); store {outcome.store}")
+    for path in outcome.outputs:
+        print(f"  {path}")
+    if outcome.pending:
+        return 3
+    return 1 if outcome.failed else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -493,8 +400,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return build_command(args.out)
         if args.command == "validate":
             return validate_command(args.fmus, args.fmu_dir)
-        if args.command in ("export-ssp", "sweep"):
-            return args.handler(args)
+        if args.command == "export-ssp":
+            return export_ssp_command(args.scenario, args.out, args.osp, args.overrides,
+                                      args.fmu_dir)
+        if args.command == "sweep":
+            return sweep_command(args)
         if args.command == "compare":
             return compare_command(args.scenarios, args.out, args.overrides,
                                    args.in_process, args.algorithm, args.fmu_dir,

@@ -1,7 +1,7 @@
 """The NNController FMU: the Lyapunov-designed robust NN controller.
 
 A thin adapter over the uvms_cosim copy shipped next to this file; the two
-statements below work around pythonfmu 0.7.0 (see ``uvms_cosim/fmu/embed.py``).
+statements below work around pythonfmu 0.7.0 (see ``uvms_cosim/fmi/embed.py``).
 """
 
 import runpy
@@ -10,7 +10,7 @@ from pathlib import Path
 globals().setdefault("_NAMESPACE_REFS", []).append(globals())
 if "_slaves" not in globals():
     _PACKAGE = Path(__file__).resolve().with_name("uvms_cosim")
-    _slaves = runpy.run_path(str(_PACKAGE / "fmu" / "embed.py"))["load"](_PACKAGE)
+    _slaves = runpy.run_path(str(_PACKAGE / "fmi" / "embed.py"))["load"](_PACKAGE)
 
 
 class NNController(_slaves.NNControllerSlave):

@@ -1,0 +1,459 @@
+"""The built FMUs against FMI 2.0, the declaration table and the in-process core.
+
+The FMUs are built once per session into a temporary folder and loaded through
+fmpy, in this process (as a Python host would) and, in the slow test, in a fresh
+virtual environment that has numpy and fmpy but not uvms_cosim.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from uvms_cosim import __version__
+from uvms_cosim.fmi import components, model_description, readme, reference
+from uvms_cosim.fmi.build import FMUS_DIR, embedded_modules
+from uvms_cosim.fmi.declarations import COMPONENTS
+from uvms_cosim.fmi.validate import EXERCISE_PARAMETERS
+from uvms_cosim.model import closed_loop
+
+pytestmark = pytest.mark.fmi
+
+NAMES = list(COMPONENTS)
+GUARD = os.environ.get("UVMS_COSIM_NO_GUARD") != "1"
+"""As in conftest.py, which builds the session's ``fmus`` with it."""
+H = 1e-3
+
+
+@pytest.fixture(scope="session")
+def unzipped(fmus, tmp_path_factory) -> dict[str, Path]:
+    """Every FMU extracted once; the folders live as long as the session's instances."""
+    root = tmp_path_factory.mktemp("unzipped")
+    return {name: Path(extract(str(path), unzipdir=str(root / name)))
+            for name, path in fmus.items()}
+
+
+class Instance:
+    """One FMU instance through fmpy's FMU2Slave, addressed by variable name."""
+
+    def __init__(self, name: str, folder: Path, instance_name: str | None = None) -> None:
+        self.md = read_model_description(str(folder))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.type = {v.name: v.type for v in self.md.modelVariables}
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(folder),
+                             modelIdentifier=name, instanceName=instance_name or name)
+        self.fmu.instantiate()
+
+    def set(self, values: dict) -> None:
+        for name, value in values.items():
+            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                      "Boolean": self.fmu.setBoolean}[self.type[name]]
+            setter([self.vr[name]], [value])
+
+    def init(self, parameters: dict | None = None, start: float = 0.0) -> None:
+        self.fmu.setupExperiment(startTime=start)
+        self.fmu.enterInitializationMode()
+        self.set(parameters or {})
+        self.fmu.exitInitializationMode()
+
+    def get(self, names: list[str]) -> list[float]:
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+    def step(self, t: float, h: float = H) -> None:
+        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def free(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def _outputs(name: str) -> list[str]:
+    return COMPONENTS[name].names("output")
+
+
+def _run(inst: Instance, name: str, k0: int, k1: int) -> np.ndarray:
+    """Steps k0..k1-1 with the reference inputs; outputs at t_k before each step."""
+    in_names, table = reference.input_table(name)
+    rows = []
+    for k in range(k0, k1):
+        t = k * H
+        if in_names:
+            inst.set(dict(zip(in_names, reference.inputs_at(table, t))))
+        rows.append(inst.get(_outputs(name)))
+        inst.step(t)
+    return np.array(rows)
+
+
+# Parameters that make the short runs below exercise every part of the state: the
+# pulse of the plant falls inside the window, the interaction torque changes often.
+TEST_PARAMETERS = EXERCISE_PARAMETERS
+
+
+# ---------------------------------------------------------------- model description
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_validate_reports_no_problem(fmus, name):
+    assert validate_fmu(str(fmus[name])) == []
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_model_description_matches_declaration_table(fmus, name):
+    md = read_model_description(str(fmus[name]))
+    decl = COMPONENTS[name]
+    assert md.generationTool == f"uvms-cosim {__version__}"
+    assert md.coSimulation.modelIdentifier == name
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert (md.defaultExperiment.startTime, md.defaultExperiment.stopTime,
+            md.defaultExperiment.stepSize) == ("0.0", "5.0", "0.001")
+    assert [v.name for v in md.modelVariables] == [v.name for v in decl.variables]
+    units = {u.name: u for u in md.unitDefinitions}
+    with zipfile.ZipFile(fmus[name]) as zf:
+        raw = ET.fromstring(zf.read("modelDescription.xml")).findall(
+            "ModelVariables/ScalarVariable")
+    for k, (got, want) in enumerate(zip(md.modelVariables, decl.variables)):
+        assert got.valueReference == k
+        assert (got.type, got.causality, got.variability) == (
+            want.type, want.causality, want.variability), want.name
+        assert got.description == want.description
+        assert got.unit == (want.unit or None), want.name
+        if want.unit:
+            exponents = {b: getattr(units[want.unit].baseUnit, b) for b in ("kg", "m", "s", "A",
+                                                                              "rad")}
+            assert {b: e for b, e in exponents.items() if e} == model_description.base_units(
+                want.unit)
+        if want.causality == "output":
+            assert got.start is None and got.initial == "calculated"
+        else:
+            # fmpy keeps the start as text: compare the exact value it denotes.
+            typed = {"Real": float, "Integer": int,
+                     "Boolean": lambda s: {"true": True, "false": False}[s]}[want.type]
+            assert typed(got.start) == want.start, want.name
+            assert type(typed(got.start)) is type(want.start), want.name
+            # fmpy fills in the default; the file must carry no initial on inputs.
+            assert raw[k].get("initial") == ("exact" if want.causality == "parameter" else None)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_model_structure_states_the_direct_feedthrough(fmus, name):
+    md = read_model_description(str(fmus[name]))
+    decl = COMPONENTS[name]
+    inputs = {md.modelVariables[k] for k, v in enumerate(decl.variables)
+              if v.causality == "input"}
+    params = {md.modelVariables[k] for k, v in enumerate(decl.variables)
+              if v.causality == "parameter"}
+    assert [u.variable.name for u in md.outputs] == decl.names("output")
+    assert [u.variable.name for u in md.initialUnknowns] == decl.names("output")
+    for unknown in md.outputs:
+        assert set(unknown.dependencies) == (inputs if decl.direct_feedthrough else set())
+    for unknown in md.initialUnknowns:
+        expected = params | (inputs if decl.direct_feedthrough else set())
+        assert set(unknown.dependencies) == expected
+
+
+def test_base_units_of_fmi_unit_strings():
+    assert model_description.base_units("N.m") == {"kg": 1, "m": 2, "s": -2}
+    assert model_description.base_units("kg/m3") == {"kg": 1, "m": -3}
+    assert model_description.base_units("1/s") == {"s": -1}
+    assert model_description.base_units("V.s/rad") == {"kg": 1, "m": 2, "s": -2, "A": -1,
+                                                       "rad": -1}
+    assert model_description.base_units("N.m/A") == model_description.base_units("V.s")
+    assert model_description.base_units("Ohm") == {"kg": 1, "m": 2, "s": -3, "A": -2}
+    assert model_description.base_units("rad/s2") == {"s": -2, "rad": 1}
+    with pytest.raises(ValueError, match="unknown unit symbol 'furlong'"):
+        model_description.base_units("furlong/s")
+
+
+# ---------------------------------------------------------------- packaging
+def test_fmus_embed_only_what_the_slave_needs(fmus):
+    modules = embedded_modules()
+    assert "fmi/slave_base.py" in modules and "fmi/components.py" in modules
+    assert {m.split("/")[0] for m in modules} == {"__init__.py", "fmi", "model"}
+    for unwanted in ("model/closed_loop.py", "fmi/build.py", "fmi/readme.py",
+                     "fmi/reference.py", "fmi/model_description.py", "fmi/validate.py"):
+        assert unwanted not in modules
+    with zipfile.ZipFile(fmus["NNController"]) as zf:
+        files = zf.namelist()
+    assert "resources/nncontroller_slave.py" in files
+    assert "resources/uvms_cosim/fmi/slave_base.py" in files
+    assert not [f for f in files if "__pycache__" in f or f.endswith(".pyc")]
+    assert "resources/uvms_cosim/model/closed_loop.py" not in files
+
+
+def test_rebuild_is_byte_identical_except_model_description(fmus, tmp_path):
+    # In a child, for the reason given in conftest.build_in_child.
+    subprocess.run([sys.executable, "-c", "import sys; from pathlib import Path; "
+                    "from uvms_cosim.fmi.build import build_fmu; "
+                    "build_fmu('PDController', Path(sys.argv[1]), guard=sys.argv[2] == '1')",
+                    str(tmp_path), "1" if GUARD else "0"], check=True, capture_output=True,
+                   timeout=600)
+    again = tmp_path / "PDController.fmu"
+    guids = [read_model_description(str(p)).guid.encode() for p in (fmus["PDController"], again)]
+    assert guids[0] != guids[1]  # pythonfmu draws a new GUID per build
+    with zipfile.ZipFile(fmus["PDController"]) as a, zipfile.ZipFile(again) as b:
+        assert a.namelist() == b.namelist() == sorted(a.namelist())
+        for info in b.infolist():
+            assert info.date_time == (1980, 1, 1, 0, 0, 0)
+            if info.filename == "modelDescription.xml":
+                continue
+            old, new = a.read(info.filename), b.read(info.filename)
+            if guids[0] in old:
+                # Compiled with the GUID (the FMI guard layer): its build id follows.
+                assert guids[1] in new, info.filename
+            else:
+                assert old == new, info.filename
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_committed_readme_is_the_generated_one(name):
+    committed = (FMUS_DIR / name / "readme.md").read_text(encoding="utf-8")
+    assert committed == readme.readme_text(name)
+    for v in COMPONENTS[name].variables:
+        assert f"`{v.name}`" in committed
+
+
+def test_slave_runs_the_embedded_package_not_the_installed_one(unzipped):
+    inst = Instance("PDController", unzipped["PDController"])
+    inst.init()
+    slave_module = sys.modules["pdcontroller_slave"]
+    embedded = Path(slave_module._slaves.__file__)
+    assert embedded.name == "slave_base.py"
+    assert embedded.parts[-4:-2] == ("resources", "uvms_cosim")
+    assert slave_module._slaves.__name__.startswith("_uvms_cosim_")
+    inst.free()
+
+
+# ---------------------------------------------------------------- behaviour
+@pytest.mark.parametrize("name", NAMES)
+def test_fmu_reproduces_the_committed_reference(unzipped, name):
+    folder = FMUS_DIR / name
+    ref_names, ref_rows = reference.read_csv(folder / f"{name}_ref.csv")
+    assert ref_names == _outputs(name)
+    n = round(reference.STOP_TIME / reference.STEP_SIZE)
+    inst = Instance(name, unzipped[name])
+    inst.init()
+    rows = _run(inst, name, 0, n + 1)
+    inst.free()
+    sampled = rows[::reference.OUTPUT_EVERY]
+    # 1e-9: the committed file may come from another machine, whose libm and SIMD
+    # code can differ in the last bit; the core's own recomputation must match exactly.
+    np.testing.assert_allclose(sampled, ref_rows[:, 1:], rtol=reference.REL_TOL, atol=1e-9)
+    _, fresh = reference.reference_result(name)
+    if name == "JointTrajectory":
+        # The FMU is at t_(k-1) + h where the reference evaluates k h: a few ulps of time.
+        np.testing.assert_allclose(sampled, fresh[:, 1:], rtol=1e-13, atol=1e-15)
+    else:
+        np.testing.assert_array_equal(sampled, fresh[:, 1:])
+
+
+@pytest.mark.parametrize("controller", ["NNController", "PDController"])
+def test_closed_loop_of_fmus_equals_in_process_loop(unzipped, controller):
+    plant = Instance("UvmsArm", unzipped["UvmsArm"], "plant")
+    traj = Instance("JointTrajectory", unzipped["JointTrajectory"], "traj")
+    ctrl = Instance(controller, unzipped[controller], "ctrl")
+    for inst in (plant, traj, ctrl):
+        inst.init()
+    p_out, t_out = _outputs("UvmsArm"), _outputs("JointTrajectory")
+    c_in = COMPONENTS[controller].names("input")
+    c_out = closed_loop.NN_OUTPUTS if controller == "NNController" else closed_loop.PD_OUTPUTS
+    n = 200
+    rows = []
+    for k in range(n + 1):
+        t = k * H
+        signals = dict(zip(p_out, plant.get(p_out))) | dict(zip(t_out, traj.get(t_out)))
+        ctrl.set({name: signals[name] for name in c_in})
+        u = ctrl.get(c_out)
+        rows.append([t, *(signals[x] for x in p_out + t_out), *u])
+        if k == n:
+            break
+        plant.set(dict(zip(closed_loop.PD_OUTPUTS, u[:3])))
+        for inst in (plant, traj, ctrl):
+            inst.step(t)
+    for inst in (plant, traj, ctrl):
+        inst.free()
+    res = closed_loop.simulate(components.build("UvmsArm"), components.build("JointTrajectory"),
+                               components.build(controller), 0.0, n * H, H)
+    expected = np.column_stack([res.time, *res.signals.values()])
+    # Not bit for bit only because the reference FMU is at t_(k-1) + h where the
+    # in-process loop evaluates at k h; the NN's gains turn those ulps into 1e-16 relative.
+    np.testing.assert_allclose(np.array(rows), expected, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_state_restore_reproduces_outputs_bit_for_bit(unzipped, name):
+    inst = Instance(name, unzipped[name])
+    inst.init(TEST_PARAMETERS[name])
+    _run(inst, name, 0, 25)
+    state = inst.fmu.getFMUstate()
+    first = _run(inst, name, 25, 60)
+    inst.fmu.setFMUstate(state)
+    second = _run(inst, name, 25, 60)
+    inst.fmu.freeFMUstate(state)
+    inst.free()
+    np.testing.assert_array_equal(first, second)
+    outputs = _outputs(name)
+    if name == "UvmsArm":
+        w = first[:, outputs.index("w[1]")]
+        assert len(set(w)) > 5  # the disturbance changed inside the window
+        assert np.any(first[:, outputs.index("w[3]")] != 0.0)  # the pulse is in the window
+    if name == "NNController":
+        w1 = first[:, outputs.index("W1_norm")]
+        assert w1[0] > 0.0 and len(set(w1)) == len(w1)  # the weights learn in the window
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_serialized_state_restores_into_a_fresh_instance(unzipped, name):
+    inst = Instance(name, unzipped[name], "original")
+    inst.init(TEST_PARAMETERS[name])
+    _run(inst, name, 0, 25)
+    state = inst.fmu.getFMUstate()
+    blob = inst.fmu.serializeFMUstate(state)
+    inst.fmu.freeFMUstate(state)
+    expected = _run(inst, name, 25, 60)
+    inst.free()
+
+    fresh = Instance(name, unzipped[name], "fresh")  # default parameters, never stepped
+    fresh.init()
+    restored = fresh.fmu.deSerializeFMUstate(blob)
+    fresh.fmu.setFMUstate(restored)
+    fresh.fmu.freeFMUstate(restored)
+    got = _run(fresh, name, 25, 60)
+    fresh.free()
+    np.testing.assert_array_equal(got, expected)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_reset_reproduces_a_fresh_run(unzipped, name):
+    inst = Instance(name, unzipped[name])
+    inst.init(TEST_PARAMETERS[name])
+    first = _run(inst, name, 0, 40)
+    inst.fmu.reset()
+    inst.init(TEST_PARAMETERS[name])
+    again = _run(inst, name, 0, 40)
+    inst.free()
+    other = Instance(name, unzipped[name], "other")
+    other.init(TEST_PARAMETERS[name])
+    fresh = _run(other, name, 0, 40)
+    other.free()
+    np.testing.assert_array_equal(again, first)
+    np.testing.assert_array_equal(fresh, first)
+
+
+def test_two_plants_with_different_seeds_evolve_independently(unzipped):
+    a = Instance("UvmsArm", unzipped["UvmsArm"], "a")
+    b = Instance("UvmsArm", unzipped["UvmsArm"], "b")
+    a.init({"seed": 1})
+    b.init({"seed": 2})
+    rows_a, rows_b = [], []
+    for k in range(30):  # interleaved, so any shared state would mix them
+        rows_a.append(_run(a, "UvmsArm", k, k + 1)[0])
+        rows_b.append(_run(b, "UvmsArm", k, k + 1)[0])
+    a.free()
+    b.free()
+    w = _outputs("UvmsArm").index("w[1]")
+    rows_a, rows_b = np.array(rows_a), np.array(rows_b)
+    assert np.all(rows_a[:, w] != rows_b[:, w])
+    alone = Instance("UvmsArm", unzipped["UvmsArm"], "alone")
+    alone.init({"seed": 2})
+    np.testing.assert_array_equal(_run(alone, "UvmsArm", 0, 30), rows_b)
+    alone.free()
+
+
+def test_simulate_fmu_twice_in_one_process(fmus):
+    # fmpy extracts to a temporary folder and deletes it after each run, while
+    # pythonfmu keeps the slave module imported from the first folder.
+    first = simulate_fmu(str(fmus["JointTrajectory"]), stop_time=0.05, output_interval=0.01)
+    second = simulate_fmu(str(fmus["JointTrajectory"]), stop_time=0.05, output_interval=0.01,
+                          start_values={"amplitude[1]": 2.0})
+    np.testing.assert_allclose(second["q_d[1]"], 2.0 * first["q_d[1]"], rtol=1e-15)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_python_state_survives_its_json_serialization(unzipped, name):
+    inst = Instance(name, unzipped[name])  # loads the slave module
+    slave_class = getattr(sys.modules[f"{name.lower()}_slave"], name)
+    inst.fmu.freeInstance()
+    slave = slave_class(instance_name="s")
+    slave.setup_experiment(0.0)
+    slave.exit_initialization_mode()
+    inputs = [slave.index[n] for n in COMPONENTS[name].names("input")]
+    for k in range(20):
+        slave.set_real(inputs, [0.1 * k + 0.3 * j for j in range(len(inputs))])
+        slave.get_real(slave._output_vrs)
+        slave.do_step(k * H, H)
+    state = slave._get_fmu_state()
+    blob = slave_class._fmu_state_to_bytes(state)
+    assert slave_class._fmu_state_from_bytes(blob) == state  # every float exactly
+    assert len(state["values"]) == len(COMPONENTS[name].variables)
+    if name in ("UvmsArm", "NNController"):
+        assert len(state["core"]) > 9  # plant state; NN weights and held errors
+    state["model"] = "Other"
+    with pytest.raises(ValueError, match="not a .* FMU state"):
+        slave._set_fmu_state(state)
+
+
+def test_invalid_parameter_is_logged_as_an_error_and_raised(unzipped):
+    # Through the slave class itself: pythonfmu turns any exception into fmi2Fatal
+    # (the FMI guard layer makes it fmi2Error), so the message is what matters here.
+    inst = Instance("UvmsArm", unzipped["UvmsArm"])  # loads the slave module
+    slave_class = sys.modules["uvmsarm_slave"].UvmsArm
+    inst.fmu.freeInstance()
+    slave = slave_class(instance_name="arm")
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.set_real([slave.index["m[2]"]], [-1.0])
+    with pytest.raises(ValueError, match=r"m\[2\] must be > 0, got -1.0"):
+        slave.exit_initialization_mode()
+    (message,) = slave._get_log_queue()
+    assert int(message.status) == 3  # fmi2Error
+    assert message.msg.startswith("arm: invalid parameter value: ")
+    assert "m[2]" in message.msg
+
+
+def test_fixed_parameter_cannot_be_set_after_initialization(unzipped):
+    inst = Instance("PDController", unzipped["PDController"])
+    slave_class = sys.modules["pdcontroller_slave"].PDController
+    inst.fmu.freeInstance()
+    slave = slave_class(instance_name="pd")
+    slave.setup_experiment(0.0)
+    slave.exit_initialization_mode()
+    with pytest.raises(TypeError, match="fixed parameter after initialization: lambda1"):
+        slave.set_real([slave.index["lambda1"]], [1.0])
+    with pytest.raises(TypeError, match=r"cannot set as Real: u_e\[1\]"):
+        slave.set_real([slave.index["u_e[1]"]], [1.0])
+
+
+# ---------------------------------------------------------------- fresh environment
+FRESH_SCRIPT = textwrap.dedent("""
+    import importlib.util, sys
+    from fmpy import simulate_fmu
+    assert importlib.util.find_spec("uvms_cosim") is None, "uvms_cosim is installed"
+    for path in sys.argv[1:]:
+        result = simulate_fmu(path, stop_time=0.1, output_interval=1e-3)
+        assert len(result) == 101 and abs(result["time"][-1] - 0.1) < 1e-12, path
+        print(path, "ok", result.dtype.names[1], result[result.dtype.names[1]][-1])
+""")
+
+
+@pytest.mark.slow
+def test_fmus_run_in_a_fresh_environment_with_only_numpy_and_fmpy(fmus, tmp_path):
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    python = venv / "bin" / "python"
+    subprocess.run([str(python), "-m", "pip", "install", "--quiet", "numpy", "fmpy"],
+                   check=True, timeout=600)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    done = subprocess.run([str(python), "-c", FRESH_SCRIPT, *map(str, fmus.values())],
+                          capture_output=True, text=True, timeout=300, env=env,
+                          cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count(" ok ") == len(NAMES), done.stdout

@@ -1,0 +1,89 @@
+"""The slaves' per-step get/set paths, on the slave classes themselves (no FMI).
+
+A slave checks each list of value references once and then answers it from a plan
+(a slice of its value table). These tests make sure that a plan answers exactly as
+the full check and the lazy output refresh would.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from uvms_cosim.fmi.components import build
+from uvms_cosim.fmi.slave_base import NNControllerSlave, PDControllerSlave, PlantSlave
+
+SIGNALS = ("q", "dq", "i", "q_d", "dq_d", "ddq_d")
+
+
+def _started(slave_class, name: str):
+    slave = slave_class(instance_name=name)
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    return slave
+
+
+def _vrs(slave, names: list[str]) -> list[int]:
+    return [slave.index[n] for n in names]
+
+
+def _vector(name: str) -> list[str]:
+    return [f"{name}[{k}]" for k in (1, 2, 3)]
+
+
+def test_repeated_reads_follow_new_inputs_like_a_direct_computation():
+    slave = _started(NNControllerSlave, "nn")
+    reference = build("NNController")
+    reference.reset()
+    u_e = _vrs(slave, _vector("u_e"))
+    for k in range(5):
+        signals = [[0.1 * k + 0.01 * j + 0.3 * m for j in range(3)] for m in range(6)]
+        for name, values in zip(SIGNALS, signals):
+            slave.set_real(_vrs(slave, _vector(name)), values)
+        expected = reference.output(*signals)
+        assert slave.get_real(list(u_e)) == expected  # bit for bit
+        assert slave.get_real(list(u_e)) == expected  # the second read: no recomputation
+        slave.do_step(k * 1e-3, 1e-3)
+        reference.step(1e-3)
+
+
+def test_pd_slave_passes_zeros_for_the_signals_it_has_no_input_for():
+    slave = _started(PDControllerSlave, "pd")
+    reference = build("PDController")
+    q, dq, q_d, dq_d = [0.1, -0.2, 0.3], [0.0, 0.5, -0.5], [0.4, 0.1, 0.0], [1.0, 0.0, 0.2]
+    for name, values in (("q", q), ("dq", dq), ("q_d", q_d), ("dq_d", dq_d)):
+        slave.set_real(_vrs(slave, _vector(name)), values)
+    zeros = [0.0, 0.0, 0.0]
+    assert slave.get_real(_vrs(slave, _vector("u_e"))) == reference.output(
+        q, dq, zeros, q_d, dq_d, zeros)
+
+
+def test_a_bad_reference_is_rejected_on_every_call_not_only_the_first():
+    slave = _started(PlantSlave, "arm")
+    for _ in range(2):
+        with pytest.raises(TypeError, match=r"^arm: cannot get as Real: #999$"):
+            slave.get_real([0, 999])
+    u = _vrs(slave, _vector("u_e"))
+    slave.set_real(u, [1.0, 2.0, 3.0])  # inputs only: planned
+    for _ in range(2):
+        with pytest.raises(TypeError, match=r"^arm: cannot set a fixed parameter after "
+                                            r"initialization: m\[2\]$"):
+            slave.set_real([*u, slave.index["m[2]"]], [1.0, 2.0, 3.0, 4.0])
+
+
+def test_a_set_with_fewer_values_than_references_leaves_the_table_intact():
+    slave = _started(PlantSlave, "arm")
+    size = len(slave._values)
+    u = _vrs(slave, _vector("u_e"))
+    slave.set_real(u, [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match=r"^arm: 3 value references but 2 values$"):
+        slave.set_real(list(u), [1.0, 2.0])
+    assert len(slave._values) == size
+    assert slave.get_real(u) == [1.0, 2.0, 3.0]
+
+
+def test_values_set_as_integers_are_stored_as_floats():
+    slave = _started(PlantSlave, "arm")
+    u = _vrs(slave, _vector("u_e"))
+    slave.set_real(u, [1, 2, 3])
+    assert [type(v) for v in slave.get_real(u)] == [float, float, float]

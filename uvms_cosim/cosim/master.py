@@ -1,0 +1,697 @@
+"""A fixed-step co-simulation master for FMI 2.0 co-simulation FMUs, on fmpy.
+
+It runs any FMI 2.0 CS FMUs that a :class:`~uvms_cosim.cosim.scenario.System` names, not
+only this project's: it knows nothing of the physics.
+
+Time grid
+    t_k = start + k h for k = 0..n (never accumulated), with n + 1 recorded rows;
+    the last row is t = stop.
+
+Gauss-Seidel (default)
+    At each communication point the components are visited in a topological order
+    of the direct-feedthrough graph (:func:`exchange_order`): the outputs of a
+    component are read and set into the inputs they feed only after all inputs that
+    those outputs depend on have been set. So a controller whose u_e depends directly
+    on its inputs computes u_e(t_k) from the plant's outputs at t_k: no artificial
+    delay. Then the recorded outputs are read and every component steps to t_k + h.
+
+Jacobi (``algorithm = "jacobi"``)
+    The scheme of masters such as OSP libcosim: at each communication point all
+    outputs are read first, then all inputs are set, then all components step. A
+    direct-feedthrough output read at t_k still reflects the inputs set at t_{k-1}.
+    For the controllers this means u_e(t_k) = f(q(t_{k-1}), q_d(t_{k-1}), ...) with
+    the controller's own state at t_k: the command held over [t_k, t_k + h) is one
+    communication step (1 ms in the paper runs) late, a pure delay of h in the loop.
+    The recorded u_e is the value that was sent to the plant.
+
+Initialization
+    Instantiate, set the parameter and start values (one call per FMU and type),
+    setupExperiment and enterInitializationMode for all; then, in the exchange
+    order, each component leaves initialization mode and its outputs are set into
+    the inputs they feed, while those components are still in initialization mode
+    (FMI 2.0 allows setting inputs there). So every component leaves initialization
+    with consistent inputs, and an FMU that builds its model from the parameters on
+    leaving initialization reports a bad parameter there, with its own message.
+    Finally all values are exchanged once more at t_0. Both algorithms start from
+    these consistent values.
+
+Per step (:func:`step_plan`) the master makes one get per FMU and type, which
+reads both what the FMU sends and what is recorded of it; one set per connection
+group (all connections of one type from FMU A to FMU B), which takes its run of the
+values just read; and one doStep per FMU. Value references are resolved once into
+ctypes arrays; the values of one type live in one ctypes array, the exchange buffer
+of every call, copied once per step into a preallocated numpy array.
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import shutil
+import tempfile
+import time as _time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .scenario import Connection, ModelInfo, System
+
+_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+# pythonfmu follows the slave's own error message with this generic line.
+_GENERIC_PREFIX = "Fatal py exception encountered"
+
+
+class AlgebraicLoopError(ValueError):
+    """The connections close a loop of direct feedthrough."""
+
+
+class InitializationError(RuntimeError):
+    """An FMU could not be loaded, instantiated or initialized (no step was taken)."""
+
+
+@dataclass(frozen=True)
+class LogMessage:
+    """One message from an FMU's logger callback."""
+
+    instance: str
+    status: str
+    category: str
+    message: str
+
+
+@dataclass
+class RunResult:
+    """What a run recorded.
+
+    Attributes
+    ----------
+    time : (rows,) s, the communication points reached.
+    columns : recorded "instance.variable" names.
+    data : (rows, len(columns)) values (Integer and Boolean as floats).
+    steps : communication steps completed.
+    wall_time : s, initialization and stepping.
+    partial : None for a complete run, else {"time": t, "reason": text} of the failure.
+    log : the FMUs' log messages.
+    """
+
+    time: np.ndarray
+    columns: list[str]
+    data: np.ndarray
+    steps: int
+    wall_time: float
+    partial: dict | None = None
+    log: list[LogMessage] = field(default_factory=list)
+
+    def signal(self, name: str) -> np.ndarray:
+        """The recorded column ``name`` ("instance.variable")."""
+        return self.data[:, self.columns.index(name)]
+
+    def signals(self) -> dict[str, np.ndarray]:
+        """Every recorded column by name."""
+        return {c: self.data[:, j] for j, c in enumerate(self.columns)}
+
+
+# --------------------------------------------------------------------------- ordering
+def feedthrough_edges(models: Mapping[str, ModelInfo],
+                      connections: Iterable[Connection]) -> dict[str, set[str]]:
+    """A -> {B}: B must be visited after A at a communication point.
+
+    There is an edge when a connection from A ends at an input of B that one of B's
+    connected outputs depends on directly (an output without a ``dependencies``
+    attribute depends on every input, as FMI 2.0 specifies).
+    """
+    connections = list(connections)
+    used: dict[str, set[str]] = {inst: set() for inst in models}
+    for c in connections:
+        used[c.src].add(c.src_var)
+    direct: dict[str, set[str]] = {}
+    for inst, outputs in used.items():
+        model = models[inst]
+        direct[inst] = set().union(*(model.inputs_of(o) for o in outputs)) if outputs else set()
+    edges: dict[str, set[str]] = {inst: set() for inst in models}
+    for c in connections:
+        if c.dst_var in direct[c.dst]:
+            edges[c.src].add(c.dst)
+    return edges
+
+
+def exchange_order(models: Mapping[str, ModelInfo],
+                   connections: Iterable[Connection]) -> list[str]:
+    """Instances in an order that respects direct feedthrough (Kahn's algorithm).
+
+    Ties keep the order of ``models``, so the order is deterministic.
+
+    Raises
+    ------
+    AlgebraicLoopError
+        If the direct-feedthrough connections form a loop; the message names it.
+    """
+    edges = feedthrough_edges(models, connections)
+    indegree = {inst: 0 for inst in models}
+    for targets in edges.values():
+        for b in targets:
+            indegree[b] += 1
+    order: list[str] = []
+    ready = [inst for inst in models if indegree[inst] == 0]
+    while ready:
+        inst = ready.pop(0)
+        order.append(inst)
+        for b in sorted(edges[inst], key=list(models).index):
+            indegree[b] -= 1
+            if indegree[b] == 0:
+                ready.append(b)
+                ready.sort(key=list(models).index)
+    if len(order) < len(models):
+        cycle = _find_cycle(edges, [i for i in models if i not in order])
+        raise AlgebraicLoopError(
+            "algebraic loop of direct feedthrough: " + " -> ".join([*cycle, cycle[0]])
+            + "; the outputs of each of " + ", ".join(cycle) + " depend directly on inputs "
+            "fed by the next, so no exchange order exists (break the loop with a component "
+            "whose connected outputs do not depend on its inputs)"
+        )
+    return order
+
+
+def _find_cycle(edges: Mapping[str, set[str]], candidates: list[str]) -> list[str]:
+    rest = set(candidates)
+    for start in candidates:
+        path, seen = [start], {start: 0}
+        node = start
+        while True:
+            nxt = next((b for b in sorted(edges[node], key=candidates.index) if b in rest),
+                       None) if node in rest else None
+            if nxt is None:
+                break
+            if nxt in seen:
+                return path[seen[nxt]:]
+            seen[nxt] = len(path)
+            path.append(nxt)
+            node = nxt
+    return candidates
+
+
+# --------------------------------------------------------------------------- running
+_C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+
+
+def _vr_array(vrs: list[int]):
+    return (ctypes.c_uint * len(vrs))(*vrs)
+
+
+def fmi_calls(fmu) -> dict[str, Callable]:
+    """The FMI functions of a loaded fmpy ``FMU2Slave`` that the loop calls per step.
+
+    Keys "getReal", "setReal", "doStep"; each takes the C arguments (component,
+    ctypes arrays, counts) and raises fmpy's ``FMICallException`` on a status above
+    fmi2Warning.
+    """
+    return {"getReal": fmu.fmi2GetReal, "setReal": fmu.fmi2SetReal, "doStep": fmu.fmi2DoStep}
+
+
+_LOG_SINK: list[list[LogMessage]] = [[]]
+_CALLBACKS = None
+
+
+def host_callbacks():
+    """The one callbacks struct of this process, created on first use.
+
+    fmpy's variadic-formatting logger proxy keeps a single Python logger for the
+    whole process, so a per-run logger could be called after it was freed. One
+    logger lives for the process and appends to the current run's list; the
+    instance is taken from each message.
+    """
+    global _CALLBACKS
+    if _CALLBACKS is None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+        from fmpy.logging import addLoggerProxy
+
+        def logger(_env, instance, status, category, message) -> None:
+            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+            _LOG_SINK[0].append(LogMessage(
+                (instance or b"").decode("utf-8", "replace"), label,
+                (category or b"").decode("utf-8", "replace"),
+                (message or b"").decode("utf-8", "replace")))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(callbacks))
+        _CALLBACKS = callbacks
+    return _CALLBACKS
+
+
+class _Instance:
+    """One loaded FMU, instantiated with the process's logger."""
+
+    def __init__(self, name: str, model: ModelInfo, unzip_dir: str) -> None:
+        from fmpy.fmi2 import FMU2Slave
+
+        self.name = name
+        self.model = model
+        self.instantiated = False
+        self.callbacks = host_callbacks()
+        self.fmu = FMU2Slave(guid=model.guid, unzipDirectory=unzip_dir,
+                             modelIdentifier=model.identifier, instanceName=name)
+
+    def instantiate(self) -> None:
+        # loggingOn: pythonfmu forwards even error messages only with logging on.
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        self.instantiated = True
+
+    def set_values(self, values: Mapping[str, object]) -> None:
+        by_type: dict[str, tuple[list[int], list]] = {}
+        for name, value in values.items():
+            v = self.model.variables[name]
+            vrs, vals = by_type.setdefault(v.type, ([], []))
+            vrs.append(v.vr)
+            vals.append(value)
+        setters = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                   "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}
+        for kind, (vrs, vals) in by_type.items():
+            setters[kind](vrs, vals)
+
+    def getter(self, kind: str):
+        return {"Real": self.fmu.fmi2GetReal, "Integer": self.fmu.fmi2GetInteger,
+                "Boolean": self.fmu.fmi2GetBoolean}[kind]
+
+    def setter(self, kind: str):
+        return {"Real": self.fmu.fmi2SetReal, "Integer": self.fmu.fmi2SetInteger,
+                "Boolean": self.fmu.fmi2SetBoolean}[kind]
+
+    def free(self, terminate: bool) -> None:
+        if not self.instantiated:
+            return
+        self.instantiated = False
+        try:
+            if terminate:
+                self.fmu.terminate()
+        except Exception:  # the run's outcome is already decided; free regardless
+            pass
+        try:
+            self.fmu.freeInstance()
+        except Exception:
+            pass
+
+
+def fmu_messages(log: Iterable[LogMessage], instance: str) -> str:
+    """The first error an instance logged (else its first warning), for a report.
+
+    The first error is the cause; what follows is the echo of wrappers (pythonfmu's
+    generic "Fatal py exception" line, a guard layer's note). The instance name that
+    a slave may put in front of its message is dropped.
+    """
+    mine = [m for m in log if m.instance == instance and m.status not in ("OK", "Pending")]
+    for statuses in (("Error", "Fatal", "Discard"), ("Warning",)):
+        for m in mine:
+            text = m.message.strip()
+            if m.status in statuses and not text.startswith(_GENERIC_PREFIX):
+                return text[len(instance) + 2:] if text.startswith(f"{instance}: ") else text
+    return ""
+
+
+def _failure(instances: Mapping[str, _Instance], instance: str, exc: BaseException,
+             log: list[LogMessage], what: str) -> str:
+    model = instances[instance].model.model_name if instance in instances else "?"
+    said = fmu_messages(log, instance)
+    status = getattr(exc, "status", None)
+    if getattr(exc, "function", None) and status is not None and 0 <= status < len(_STATUS):
+        detail = f"{exc.function} returned {_STATUS[status].lower()}"
+    else:
+        detail = str(exc) or type(exc).__name__
+    return f"{instance} ({model}): {what}: " + (f"{said} ({detail})" if said else detail)
+
+
+def run(system: System, progress: Callable[[int, int], None] | None = None,
+        algorithm: str | None = None) -> RunResult:
+    """Co-simulate ``system`` from start to stop at its fixed communication step.
+
+    Parameters
+    ----------
+    system : a resolved scenario whose model infos were read from .fmu files.
+    progress : ``progress(k, n)`` after step k of n, about 200 times a run.
+    algorithm : "gauss-seidel" or "jacobi"; None takes the scenario's.
+
+    Returns
+    -------
+    RunResult
+        Complete, or with ``partial`` set when an FMU failed after initialization;
+        the rows recorded before the failure are kept.
+
+    Raises
+    ------
+    InitializationError
+        If an FMU fails to load, instantiate or initialize; the message quotes what
+        the FMU logged.
+    AlgebraicLoopError
+        If the connections form a loop of direct feedthrough.
+    """
+    exp = system.experiment
+    algorithm = algorithm or exp.algorithm
+    plan = step_plan(system, algorithm)
+    order = list(plan.steps)
+    n = exp.steps
+    h = exp.step
+    log: list[LogMessage] = []
+    _LOG_SINK[0] = log
+    instances: dict[str, _Instance] = {}
+    wall0 = _time.perf_counter()
+    current = ""
+    try:
+        for inst in order:
+            model = system.models[inst]
+            current = inst
+            if model.path is None:
+                raise InitializationError(f"{inst} ({model.model_name}): no FMU file")
+            instances[inst] = _Instance(inst, model, _extracted(model.path))
+        stage = "instantiation failed"
+        try:
+            for inst in order:
+                current = inst
+                instances[inst].instantiate()
+            stage = "setting the parameter and start values failed"
+            for inst in order:
+                current = inst
+                instances[inst].set_values(system.values[inst])
+            stage = "initialization failed"
+            for inst in order:
+                current = inst
+                f = instances[inst].fmu
+                f.setupExperiment(startTime=exp.start, stopTime=exp.stop)
+                f.enterInitializationMode()
+            reads, late, copies, arrays = _resolve(plan, system, instances, n + 1)
+            # Leave initialization in the exchange order, handing each component's
+            # outputs on to the components it feeds while they are still initializing,
+            # so that every component leaves initialization with consistent inputs.
+            for inst in order:
+                current = inst
+                instances[inst].fmu.exitInitializationMode()
+                current = _propagate([r for r in reads if r[5] == inst])
+            stage = "exchanging the start values failed"
+            current = _propagate(reads)
+        except _ExchangeError as exc:
+            raise InitializationError(_failure(instances, exc.instance, exc.__cause__, log,
+                                               stage)) from None
+        except Exception as exc:
+            raise InitializationError(_failure(instances, current, exc, log, stage)) from None
+
+        steppers = [(instances[i].fmu.fmi2DoStep, instances[i].fmu.component, i)
+                    for i in order]
+        rows, done, partial = _loop(reads, late, copies, steppers, exp.start, h, n,
+                                    plan.jacobi, progress, instances, log)
+        wall = _time.perf_counter() - wall0
+        data = np.empty((rows, len(system.record)))
+        for cols, arr in arrays:
+            data[:, cols] = arr[:rows]
+        times = exp.start + np.arange(rows) * h
+        return RunResult(times, system.columns(), data, done, wall, partial, log)
+    except InitializationError:
+        raise
+    except Exception as exc:  # loading failed: a broken FMU file is bad input too
+        raise InitializationError(_failure(instances, current, exc, log,
+                                           "loading the FMU failed")) from None
+    finally:
+        # FMI 2.0 allows no further call to an instance that returned fmi2Fatal, not
+        # even fmi2FreeInstance (pythonfmu, for one, has then already released the
+        # instance's Python objects, and freeing it again corrupts the host's heap):
+        # such an instance is left allocated.
+        fatal = {m.instance for m in log if m.status == "Fatal"}
+        for inst in reversed(order):
+            if inst in instances and inst not in fatal:
+                instances[inst].free(terminate=True)
+
+
+_EXTRACTED: dict[tuple[str, int, int], str] = {}
+_EXTRACT_ROOT: list[Path] = []
+
+
+def _extracted(path: Path) -> str:
+    """The folder of FMU ``path`` unzipped, once per process and version of the file.
+
+    Later runs in the same process (a sweep's worker, ``compare``) reuse it: a
+    pythonfmu FMU imports its Python modules once per process from the folder it was
+    first loaded from, so a fresh folder per run would only cost the unzipping and a
+    re-import of the FMU's embedded package. The folders go when the process exits.
+    """
+    from fmpy import extract
+
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key not in _EXTRACTED:
+        if not _EXTRACT_ROOT:
+            root = Path(tempfile.mkdtemp(prefix="uvms-cosim-fmus-"))
+            atexit.register(shutil.rmtree, root, True)
+            _EXTRACT_ROOT.append(root)
+        target = _EXTRACT_ROOT[0] / f"{len(_EXTRACTED)}-{path.stem}"
+        _EXTRACTED[key] = extract(str(path), unzipdir=str(target))
+    return _EXTRACTED[key]
+
+
+@dataclass(frozen=True)
+class Send:
+    """A set call: the values at ``start`` of a :class:`Read` into inputs of ``dst``."""
+
+    dst: str
+    start: int
+    inputs: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Read:
+    """A get call: values of one type of one FMU, and the set calls they feed.
+
+    ``offset`` is where the values go in the concatenation of all reads of the type,
+    in plan order (``reads``, then ``late``): the row that a step records.
+    """
+
+    instance: str
+    type: str
+    variables: tuple[str, ...]
+    offset: int
+    sends: tuple[Send, ...] = ()
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """The FMI calls of one communication point.
+
+    reads : in the exchange order. Gauss-Seidel makes each read's set calls right
+        after it; Jacobi makes all reads, then all set calls.
+    late : recorded outputs that depend on an input set after their FMU's read (an
+        unconnected feedthrough output); read after all set calls.
+    steps : the doStep order.
+    record : (type, offset) of each recorded variable, in ``System.record`` order.
+    """
+
+    reads: tuple[Read, ...]
+    late: tuple[Read, ...]
+    steps: tuple[str, ...]
+    record: tuple[tuple[str, int], ...]
+    jacobi: bool
+
+
+def step_plan(system: System, algorithm: str = "gauss-seidel") -> StepPlan:
+    """The FMI calls that :func:`run` makes at each communication point.
+
+    One get per FMU and type holds both what the FMU sends and what is recorded of
+    it, and one set per connected pair of FMUs and type takes a run of those values;
+    so a step costs at most one get per FMU and type, one set per connection group
+    and one doStep per FMU (plus a late get for outputs that must be read after the
+    exchange, which the paper scenarios have none of).
+    """
+    order = exchange_order(system.models, system.connections)
+    jacobi = algorithm == "jacobi"
+    position = {inst: k for k, inst in enumerate(order)}
+    groups: dict[tuple[str, str, str], list[Connection]] = {}
+    for c in system.connections:
+        groups.setdefault((c.src, c.dst, c.type), []).append(c)
+    # Gauss-Seidel reads an FMU before the sets from FMUs later in the order (or from
+    # itself): those inputs are not yet set when it is read.
+    unset: dict[str, set[str]] = {inst: set() for inst in order}
+    if not jacobi:
+        for (src, dst, _), conns in groups.items():
+            if position[src] >= position[dst]:
+                unset[dst].update(c.dst_var for c in conns)
+    recorded: dict[tuple[str, str], list[str]] = {}
+    for inst, var in system.record:
+        recorded.setdefault((inst, system.models[inst].variables[var].type), []).append(var)
+
+    by_destination = sorted(groups.items(), key=lambda item: position[item[0][1]])
+
+    offsets = dict.fromkeys(_C_TYPES, 0)
+    where: dict[tuple[str, str], tuple[str, int]] = {}
+    reads: list[Read] = []
+    deferred: list[tuple[str, str, list[str]]] = []
+    for inst in order:
+        model = system.models[inst]
+        for kind in _C_TYPES:
+            variables: list[str] = []
+            sends = []
+            for (src, dst, k), conns in by_destination:
+                if src == inst and k == kind:
+                    sends.append(Send(dst, len(variables), tuple(c.dst_var for c in conns)))
+                    variables += [c.src_var for c in conns]
+            for j, var in enumerate(variables):
+                where.setdefault((inst, var), (kind, offsets[kind] + j))
+            late = []
+            for var in recorded.get((inst, kind), []):
+                if (inst, var) in where:
+                    continue
+                if model.inputs_of(var) & unset[inst]:
+                    late.append(var)
+                    continue
+                where[(inst, var)] = (kind, offsets[kind] + len(variables))
+                variables.append(var)
+            if variables:
+                reads.append(Read(inst, kind, tuple(variables), offsets[kind], tuple(sends)))
+                offsets[kind] += len(variables)
+            if late:
+                deferred.append((inst, kind, late))
+    late_reads = []
+    for inst, kind, variables in deferred:
+        for j, var in enumerate(variables):
+            where[(inst, var)] = (kind, offsets[kind] + j)
+        late_reads.append(Read(inst, kind, tuple(variables), offsets[kind]))
+        offsets[kind] += len(variables)
+    missing = [f"{i}.{v}" for i, v in system.record if (i, v) not in where]
+    if missing:
+        raise ValueError(f"cannot record {', '.join(missing)}: only Real, Integer and "
+                         "Boolean variables are recorded")
+    return StepPlan(tuple(reads), tuple(late_reads), tuple(order),
+                    tuple(where[key] for key in system.record), jacobi)
+
+
+def _resolve(plan: StepPlan, system: System, instances: Mapping[str, _Instance], rows: int):
+    """The plan in ctypes: ``(reads, late, copies, arrays)``.
+
+    reads, late : (get, component, vrs, n, buffer, instance, sends) per read, with
+        sends a list of (set, component, vrs, n, buffer, instance). The buffers of one
+        type are consecutive slices of one ctypes array, and a set's buffer is the run
+        of its read's buffer that it sends: no value is copied between the calls.
+    copies : (view, positions, array): after the reads, row k of ``array`` takes the
+        recorded ``positions`` of ``view`` (all of it, in one copy, when everything
+        read is recorded).
+    arrays : (columns of the result, array) for assembling the result.
+    """
+    totals = dict.fromkeys(_C_TYPES, 0)
+    for r in (*plan.reads, *plan.late):
+        totals[r.type] = max(totals[r.type], r.offset + len(r.variables))
+    wholes = {kind: (ctype * totals[kind])() for kind, ctype in _C_TYPES.items()
+              if totals[kind]}
+
+    def view(kind: str, start: int, n: int):
+        ctype = _C_TYPES[kind]
+        return (ctype * n).from_buffer(wholes[kind], start * ctypes.sizeof(ctype))
+
+    def resolve(r: Read) -> tuple:
+        src, model = instances[r.instance], system.models[r.instance]
+        sends = []
+        for s in r.sends:
+            dst, dst_model = instances[s.dst], system.models[s.dst]
+            sends.append((dst.setter(r.type), dst.fmu.component,
+                          _vr_array([dst_model.variables[v].vr for v in s.inputs]),
+                          len(s.inputs), view(r.type, r.offset + s.start, len(s.inputs)),
+                          s.dst))
+        return (src.getter(r.type), src.fmu.component,
+                _vr_array([model.variables[v].vr for v in r.variables]), len(r.variables),
+                view(r.type, r.offset, len(r.variables)), r.instance, sends)
+
+    copies, arrays = [], []
+    for kind, whole in wholes.items():
+        picked = sorted((offset, j) for j, (k, offset) in enumerate(plan.record) if k == kind)
+        if not picked:
+            continue
+        positions = np.array([offset for offset, _ in picked])
+        arr = np.zeros((rows, len(picked)))
+        every = len(picked) == totals[kind]  # sorted and unique: then 0, 1, ..., total - 1
+        copies.append((np.ctypeslib.as_array(whole), None if every else positions, arr))
+        arrays.append((np.array([j for _, j in picked]), arr))
+    return ([resolve(r) for r in plan.reads], [resolve(r) for r in plan.late], copies,
+            arrays)
+
+
+class _ExchangeError(Exception):
+    def __init__(self, instance: str) -> None:
+        super().__init__(instance)
+        self.instance = instance
+
+
+def _propagate(reads: list[tuple]) -> str:
+    """Make each read and its set calls, in order; returns "" (for the caller's bookkeeping)."""
+    for get, sc, svr, nv, buf, src, sends in reads:
+        try:
+            get(sc, svr, nv, buf)
+        except Exception as exc:
+            raise _ExchangeError(src) from exc
+        for set_, dc, dvr, dn, dbuf, dst in sends:
+            try:
+                set_(dc, dvr, dn, dbuf)
+            except Exception as exc:
+                raise _ExchangeError(dst) from exc
+    return ""
+
+
+def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi: bool,
+          progress, instances, log) -> tuple[int, int, dict | None]:
+    """The communication loop. Returns (rows recorded, steps done, partial or None)."""
+    stride = max(1, n // 200)
+    rows = done = 0
+    phase = ""
+    src = dst = inst = ""
+    t = start
+    try:
+        for k in range(n + 1):
+            t = start + k * h
+            phase = "exchange"
+            if jacobi:
+                for get, sc, svr, nv, buf, src, _sends in reads:  # noqa: B007
+                    get(sc, svr, nv, buf)
+            else:
+                for get, sc, svr, nv, buf, src, sends in reads:  # noqa: B007
+                    get(sc, svr, nv, buf)
+                    for set_, dc, dvr, dn, dbuf, dst in sends:  # noqa: B007
+                        set_(dc, dvr, dn, dbuf)
+            phase = "record"
+            for get, c, vr, nv, buf, inst, _sends in late:  # noqa: B007
+                get(c, vr, nv, buf)
+            for whole, positions, arr in copies:
+                if positions is None:
+                    arr[k] = whole
+                else:
+                    arr[k] = whole[positions]
+            if jacobi:
+                phase = "set"
+                for _get, _sc, _svr, _nv, _buf, src, sends in reads:  # noqa: B007
+                    for set_, dc, dvr, dn, dbuf, dst in sends:  # noqa: B007
+                        set_(dc, dvr, dn, dbuf)
+            rows = k + 1
+            if k == n:
+                break
+            phase = "step"
+            for do_step, c, inst in steppers:  # noqa: B007
+                do_step(c, t, h, 1)
+            done = k + 1
+            if progress is not None and done % stride == 0:
+                progress(done, n)
+    except Exception as exc:
+        # The loop variables src, dst and inst still name the component that failed.
+        function = getattr(exc, "function", "") or ""
+        if phase in ("exchange", "set"):
+            inst = dst if phase == "set" or function.startswith("fmi2Set") else src
+            what = "exchanging values failed"
+        elif phase == "record":
+            what = "reading the recorded outputs failed"
+        else:
+            what = "doStep failed"
+        reason = _failure(instances, inst, exc, log, f"{what} at t = {t:.6g} s")
+        return rows, done, {"time": t, "instance": inst, "reason": reason}
+    return rows, done, None

@@ -1,0 +1,81 @@
+"""Run one scenario: load and check it against its FMUs, then run it.
+
+The command line and the sweeps both go through :func:`prepare` and :func:`execute`.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from .master import AlgebraicLoopError, RunResult, exchange_order, run
+from .progress import Progress
+from .scenario import ScenarioError, System, load_models, load_scenario, resolve
+
+DEFAULT_FMU_DIR = Path("build/fmus")
+"""Where the built-in FMUs are looked for, and built when missing."""
+
+
+@dataclass
+class Prepared:
+    """A scenario checked and ready to run."""
+
+    system: System
+    algorithm: str
+    in_process: bool
+
+
+def build_missing(names: Sequence[str], fmu_dir: Path) -> None:
+    """Build the built-in FMUs ``names`` into ``fmu_dir``, saying so on stderr."""
+    from ..fmi.build import build_fmus
+
+    print(f"building {', '.join(names)} into {fmu_dir}", file=sys.stderr)
+    build_fmus(Path(fmu_dir), list(names))
+
+
+def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process: bool = False,
+            algorithm: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
+            build: bool = True) -> Prepared:
+    """Load and check a scenario against its FMUs (or the declarations, in process).
+
+    ``build`` builds missing built-in FMUs into ``fmu_dir``.
+
+    Raises
+    ------
+    ScenarioError
+        For any problem with the scenario, its FMUs or the overrides.
+    """
+    scenario = load_scenario(scenario_file)
+    if in_process:
+        from .in_process import builtin_models, check
+
+        models = builtin_models(scenario)
+    else:
+        models = load_models(scenario, fmu_dir, build_missing if build else None)
+    system = resolve(scenario, models, overrides)
+    try:
+        exchange_order(system.models, system.connections)
+    except AlgebraicLoopError as exc:
+        raise ScenarioError(scenario.file, "connections", str(exc)) from None
+    chosen = algorithm or scenario.experiment.algorithm
+    if in_process:
+        check(system, chosen)
+    return Prepared(system, chosen, in_process)
+
+
+def execute(prepared: Prepared, progress: bool = True) -> RunResult:
+    """Run a prepared scenario through the master or in process."""
+    system = prepared.system
+    exp = system.experiment
+    bar = Progress(system.scenario.name, exp.start, exp.step) if progress else None
+    try:
+        if prepared.in_process:
+            from .in_process import run_in_process
+
+            return run_in_process(system, bar, prepared.algorithm)
+        return run(system, bar, prepared.algorithm)
+    finally:
+        if bar is not None:
+            bar.close()

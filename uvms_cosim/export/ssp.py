@@ -1,0 +1,429 @@
+"""Export a scenario's system as an SSP 1.0 archive or an OSP system structure.
+
+``uvms-cosim export-ssp SCENARIO --out FILE.ssp`` writes what the master would run
+(the scenario checked against its FMUs by :mod:`uvms_cosim.cosim.scenario`, with the same
+``--set`` overrides) for other co-simulation tools:
+
+``FILE.ssp`` (SSP 1.0, a zip)
+    ``SystemStructure.ssd`` and the FMUs under ``resources/``. Every component is an
+    ``ssd:Component`` whose ``ssd:Connectors`` declare its connected inputs and
+    outputs, its recorded outputs and the variables the scenario gives values to;
+    those values are an inline ``ssv:ParameterSet`` in ``ssd:ParameterBindings``.
+    Every scalar connection is an ``ssd:Connection``; ``ssd:DefaultExperiment``
+    carries start and stop time and the communication step as an OSP
+    ``osp:FixedStepAlgorithm`` annotation, so that OSP libcosim runs the archive
+    without further arguments.
+
+``--osp DIR`` (OSP)
+    ``DIR/OspSystemStructure.xml`` and the FMUs next to it, libcosim's own format
+    (the same files zipped when DIR ends in ``.zip``).
+
+What SSP cannot say is left out: the scenario's ``record`` list (only as connectors)
+and its communication algorithm. libcosim's fixed-step algorithm exchanges values
+like the master's ``jacobi`` algorithm, whatever the scenario says (see
+``docs/libcosim.md``).
+
+The XML is written with lxml and explicit prefixes ``ssd:``, ``ssc:``, ``ssv:`` and
+``osp:``, all declared on the root element: libcosim's SSP parser matches element
+names with their prefix literally and treats a namespace declaration on an inner
+element as an extra child.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from lxml import etree
+
+from .. import __version__
+from ..cosim.scenario import (
+    ModelInfo,
+    System,
+    Value,
+    load_models,
+    load_scenario,
+    resolve,
+)
+from ..cosim.service import DEFAULT_FMU_DIR
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+"""The namespaces of an SSD, under the prefixes libcosim requires."""
+
+OSP_SYSTEM_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+"""Namespace of OspSystemStructure.xml (written as the default namespace)."""
+
+OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
+"""``ssc:Annotation type`` under which libcosim looks for its algorithm."""
+
+SSD_NAME = "SystemStructure.ssd"
+OSP_NAME = "OspSystemStructure.xml"
+
+__all__ = ["NS", "Connector", "connectors", "export", "fmpy_parameter_set", "load_system",
+           "osp_system_structure", "resource_names", "system_structure", "unit_definitions",
+           "value_text", "write_osp", "write_ssp"]
+
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def value_text(kind: str, value: Value) -> str:
+    """A typed value as SSP/OSP writes it ("true", "3", shortest round-trip Real).
+
+    Raises
+    ------
+    ValueError
+        For a type that neither SSP parameter sets nor libcosim handle here.
+    """
+    if kind == "Boolean":
+        return "true" if value else "false"
+    if kind == "Integer":
+        return str(int(value))
+    if kind == "Real":
+        return repr(float(value))
+    if kind == "String":
+        return str(value)
+    raise ValueError(f"cannot write a value of type {kind}")
+
+
+def _float_text(x: float) -> str:
+    return repr(float(x))
+
+
+# --------------------------------------------------------------------------- content
+@dataclass(frozen=True)
+class Connector:
+    """One ``ssd:Connector``: a variable of a component that the SSD names."""
+
+    name: str
+    kind: str
+    type: str
+    unit: str | None
+
+
+def connectors(system: System) -> dict[str, list[Connector]]:
+    """The connectors of each component, in the FMU's variable order.
+
+    A variable gets a connector when it is connected, recorded or given a value by
+    the scenario; its kind is its FMI causality.
+    """
+    named: dict[str, set[str]] = {inst: set(values) for inst, values in system.values.items()}
+    for c in system.connections:
+        named[c.src].add(c.src_var)
+        named[c.dst].add(c.dst_var)
+    for inst, var in system.record:
+        named[inst].add(var)
+    out: dict[str, list[Connector]] = {}
+    for inst, model in system.models.items():
+        out[inst] = [Connector(v.name, v.causality, v.type, v.unit)
+                     for v in model.variables.values() if v.name in named[inst]]
+    return out
+
+
+def resource_names(system: System) -> dict[str, str]:
+    """Instance -> file name of its FMU under ``resources/`` (one file per FMU).
+
+    Built-in FMUs keep their ``<Name>.fmu``; two different files with the same name
+    get a numbered suffix.
+    """
+    by_path: dict[Path, str] = {}
+    taken: set[str] = set()
+    names = {}
+    for inst, model in system.models.items():
+        path = Path(model.path).resolve()
+        if path not in by_path:
+            name, k = path.name, 2
+            while name in taken:
+                name, k = f"{path.stem}-{k}{path.suffix}", k + 1
+            by_path[path] = name
+            taken.add(name)
+        names[inst] = by_path[path]
+    return names
+
+
+def unit_definitions(system: System) -> dict[str, dict[str, float]]:
+    """Unit name -> BaseUnit attributes (non-default only), from the FMUs' own definitions.
+
+    Only the units of the exported connectors are returned.
+    """
+    from fmpy import read_model_description
+
+    used = {c.unit for cs in connectors(system).values() for c in cs if c.unit}
+    found: dict[str, dict[str, float]] = {}
+    for path in sorted({Path(m.path) for m in system.models.values()}):
+        for unit in read_model_description(str(path), validate=False).unitDefinitions:
+            if unit.name not in used or unit.name in found:
+                continue
+            base = unit.baseUnit
+            attrs: dict[str, float] = {}
+            if base is not None:
+                attrs = {k: getattr(base, k) for k in _BASE_UNITS if getattr(base, k)}
+                if base.factor != 1.0:
+                    attrs["factor"] = base.factor
+                if base.offset != 0.0:
+                    attrs["offset"] = base.offset
+            found[unit.name] = attrs
+    return dict(sorted(found.items()))
+
+
+# --------------------------------------------------------------------------- SSD
+def system_structure(system: System, sources: Mapping[str, str] | None = None
+                     ) -> etree._ElementTree:
+    """The ``SystemStructure.ssd`` document of ``system``.
+
+    Parameters
+    ----------
+    system : a scenario resolved against FMU files.
+    sources : instance -> ``source`` URI of its component; default
+        ``resources/<file name>`` from :func:`resource_names`.
+    """
+    if sources is None:
+        sources = {i: f"resources/{n}" for i, n in resource_names(system).items()}
+    scenario = system.scenario
+    exp = system.experiment
+    units = unit_definitions(system)
+    root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap=NS,
+                         version="1.0", name=scenario.name,
+                         generationTool=f"uvms-cosim {__version__}")
+    sys_el = etree.SubElement(root, _q("ssd", "System"), name=scenario.name)
+    if scenario.description:
+        sys_el.set("description", scenario.description)
+    elements = etree.SubElement(sys_el, _q("ssd", "Elements"))
+    for inst, conns in connectors(system).items():
+        comp = etree.SubElement(elements, _q("ssd", "Component"), name=inst,
+                                type="application/x-fmu-sharedlibrary", source=sources[inst])
+        if conns:
+            holder = etree.SubElement(comp, _q("ssd", "Connectors"))
+            for c in conns:
+                el = etree.SubElement(holder, _q("ssd", "Connector"), name=c.name, kind=c.kind)
+                type_el = etree.SubElement(el, _q("ssc", c.type))
+                if c.type == "Real" and c.unit in units:
+                    type_el.set("unit", c.unit)
+        values = system.values[inst]
+        if values:
+            model = system.models[inst]
+            bindings = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
+            binding = etree.SubElement(bindings, _q("ssd", "ParameterBinding"))
+            holder = etree.SubElement(binding, _q("ssd", "ParameterValues"))
+            pset = etree.SubElement(holder, _q("ssv", "ParameterSet"), version="1.0",
+                                    name=inst)
+            params = etree.SubElement(pset, _q("ssv", "Parameters"))
+            for name in sorted(values, key=lambda n: model.variables[n].vr):
+                v = model.variables[name]
+                p = etree.SubElement(params, _q("ssv", "Parameter"), name=name)
+                value = etree.SubElement(p, _q("ssv", v.type),
+                                         value=value_text(v.type, values[name]))
+                if v.type == "Real" and v.unit in units:
+                    value.set("unit", v.unit)
+    if system.connections:
+        holder = etree.SubElement(sys_el, _q("ssd", "Connections"))
+        for c in system.connections:
+            etree.SubElement(holder, _q("ssd", "Connection"), startElement=c.src,
+                             startConnector=c.src_var, endElement=c.dst,
+                             endConnector=c.dst_var)
+    if units:
+        holder = etree.SubElement(root, _q("ssd", "Units"))
+        for name, attrs in units.items():
+            unit = etree.SubElement(holder, _q("ssc", "Unit"), name=name)
+            etree.SubElement(unit, _q("ssc", "BaseUnit"),
+                             {k: (str(v) if k in _BASE_UNITS else _float_text(v))
+                              for k, v in attrs.items()})
+    experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"),
+                                  startTime=_float_text(exp.start),
+                                  stopTime=_float_text(exp.stop))
+    annotations = etree.SubElement(experiment, _q("ssd", "Annotations"))
+    annotation = etree.SubElement(annotations, _q("ssc", "Annotation"), type=OSP_ANNOTATION_TYPE)
+    algorithm = etree.SubElement(annotation, _q("osp", "Algorithm"))
+    etree.SubElement(algorithm, _q("osp", "FixedStepAlgorithm"),
+                     baseStepSize=_float_text(exp.step))
+    return etree.ElementTree(root)
+
+
+# --------------------------------------------------------------------------- OSP
+def osp_system_structure(system: System, sources: Mapping[str, str] | None = None
+                         ) -> etree._ElementTree:
+    """The ``OspSystemStructure.xml`` document of ``system`` (libcosim's format).
+
+    Parameters
+    ----------
+    system : a scenario resolved against FMU files.
+    sources : instance -> ``source`` of its simulator, relative to the XML file;
+        default the file name from :func:`resource_names`.
+    """
+    if sources is None:
+        sources = resource_names(system)
+    exp = system.experiment
+
+    def sub(parent, tag: str, text: str | None = None, **attrs: str):
+        el = etree.SubElement(parent, f"{{{OSP_SYSTEM_NS}}}{tag}", **attrs)
+        if text is not None:
+            el.text = text
+        return el
+
+    root = etree.Element(f"{{{OSP_SYSTEM_NS}}}OspSystemStructure", nsmap={None: OSP_SYSTEM_NS},
+                         version="0.1")
+    sub(root, "StartTime", _float_text(exp.start))
+    sub(root, "EndTime", _float_text(exp.stop))
+    sub(root, "BaseStepSize", _float_text(exp.step))
+    sub(root, "Algorithm", "fixedStep")
+    simulators = sub(root, "Simulators")
+    for inst, model in system.models.items():
+        sim = sub(simulators, "Simulator", name=inst, source=sources[inst])
+        values = system.values[inst]
+        if values:
+            holder = sub(sim, "InitialValues")
+            for name in sorted(values, key=lambda n: model.variables[n].vr):
+                kind = model.variables[name].type
+                iv = sub(holder, "InitialValue", variable=name)
+                sub(iv, kind, value=value_text(kind, values[name]))
+    if system.connections:
+        holder = sub(root, "Connections")
+        for c in system.connections:
+            vc = sub(holder, "VariableConnection")
+            sub(vc, "Variable", simulator=c.src, name=c.src_var)
+            sub(vc, "Variable", simulator=c.dst, name=c.dst_var)
+    return etree.ElementTree(root)
+
+
+# --------------------------------------------------------------------------- files
+def _xml_bytes(tree: etree._ElementTree) -> bytes:
+    return etree.tostring(tree, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _write_zip(target: Path, files: Mapping[str, bytes]) -> None:
+    """Zip ``files`` (archive name -> content) into ``target``, byte for byte reproducibly."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(target.name + ".part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, data in files.items():
+            info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o100000 | 0o644) << 16
+            zf.writestr(info, data)
+    tmp.replace(target)
+
+
+def _fmu_files(system: System, folder: str) -> dict[str, bytes]:
+    files = {}
+    for inst, name in resource_names(system).items():
+        files.setdefault(f"{folder}{name}", Path(system.models[inst].path).read_bytes())
+    return files
+
+
+def write_ssp(system: System, out: str | Path) -> Path:
+    """Write ``system`` as an SSP 1.0 archive ``out`` and return its path."""
+    out = Path(out)
+    files = {SSD_NAME: _xml_bytes(system_structure(system))}
+    files.update(_fmu_files(system, "resources/"))
+    _write_zip(out, files)
+    return out
+
+
+def write_osp(system: System, out: str | Path) -> Path:
+    """Write ``system`` as ``out/OspSystemStructure.xml`` plus the FMUs next to it.
+
+    An ``out`` ending in ``.zip`` gets the same files zipped instead of a folder.
+    libcosim loads the folder (or the XML file in it), not the zip.
+    """
+    out = Path(out)
+    files = {OSP_NAME: _xml_bytes(osp_system_structure(system))}
+    files.update(_fmu_files(system, ""))
+    if out.suffix == ".zip":
+        _write_zip(out, files)
+        return out
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"{out} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+    return out
+
+
+def load_system(scenario_file: str | Path, overrides: Sequence[str] = (),
+                fmu_dir: str | Path = DEFAULT_FMU_DIR,
+                build: Callable[[Sequence[str], Path], None] | None = None) -> System:
+    """Read and check a scenario against its FMU files, as ``uvms-cosim run`` does.
+
+    Parameters
+    ----------
+    scenario_file : the scenario (.toml).
+    overrides : ``INSTANCE.VAR=VALUE`` texts, as ``--set``.
+    fmu_dir : folder of the built-in FMUs.
+    build : ``build(names, fmu_dir)`` for missing built-in FMUs; None makes them an error.
+
+    Raises
+    ------
+    ScenarioError
+        For any problem with the scenario, its FMUs or an override.
+    """
+    scenario = load_scenario(scenario_file)
+    models: dict[str, ModelInfo] = load_models(scenario, fmu_dir, build)
+    return resolve(scenario, models, overrides)
+
+
+def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
+           overrides: Iterable[str] = (), fmu_dir: str | Path = DEFAULT_FMU_DIR,
+           build: Callable[[Sequence[str], Path], None] | None = None) -> Path:
+    """Export a scenario as an SSP archive (or, with ``osp``, an OSP system structure).
+
+    Parameters
+    ----------
+    scenario_file : the scenario (.toml).
+    out : the .ssp file to write; with ``osp``, a folder (or a .zip).
+    osp : write OspSystemStructure.xml instead of SystemStructure.ssd.
+    overrides : ``INSTANCE.VAR=VALUE`` texts, as ``--set``.
+    fmu_dir : folder of the built-in FMUs.
+    build : ``build(names, fmu_dir)`` for missing built-in FMUs; None makes them an error.
+
+    Returns
+    -------
+    The path written.
+
+    Raises
+    ------
+    ScenarioError
+        For any problem with the scenario, its FMUs or an override.
+    """
+    system = load_system(scenario_file, list(overrides), fmu_dir, build)
+    return write_osp(system, out) if osp else write_ssp(system, out)
+
+
+def fmpy_parameter_set(ssp_file: str | Path):
+    """The components' parameter bindings of an SSP archive as one fmpy ParameterSet.
+
+    fmpy's ``simulate_ssp`` reads the bindings but applies only the ParameterSet it
+    is given, with names ``instance.variable``; pass this one to make it apply them.
+    Booleans become 1.0 / 0.0 because fmpy sets a Boolean to ``value != 0.0``.
+
+    Parameters
+    ----------
+    ssp_file : an .ssp archive (inline or .ssv parameter sets, no prefixes).
+
+    Returns
+    -------
+    fmpy.ssp.ssd.ParameterSet
+    """
+    from fmpy.ssp.ssd import Parameter, ParameterSet, find_components, read_ssd
+
+    out = ParameterSet(name="bindings", parameters=[])
+    for component in find_components(read_ssd(str(ssp_file)).system):
+        for binding in component.parameterBindings:
+            for pset in binding.parameterValues:
+                for p in pset.parameters:
+                    value = p.value
+                    if p.type == "Boolean":
+                        value = 1.0 if value.strip() in ("true", "1") else 0.0
+                    out.parameters.append(Parameter(name=f"{component.name}.{p.name}",
+                                                    type=p.type, value=value, unit=p.unit))
+    return out

@@ -1,0 +1,268 @@
+"""Build the four FMUs: pythonfmu packs them, then the model description is completed.
+
+For each FMU of ``declarations.COMPONENTS``:
+
+1. stage ``fmus/<Name>/<name>_slave.py`` next to a copy of the part of the
+   ``uvms_cosim`` package its slave imports (no master, CLI, plots or build code);
+2. build with pythonfmu's ``FmuBuilder.build_FMU``, which embeds pythonfmu itself,
+   its binaries and the GUID;
+3. unzip, rewrite modelDescription.xml from the declaration table
+   (``uvms_cosim.fmi.model_description.finalize``), install the FMI guard layer when
+   ``uvms_cosim.fmi.guard`` exists (:func:`install_guard`), and zip again
+   deterministically (sorted entries, fixed time stamps).
+
+The FMUs need, at run time, a Python with numpy; not uvms_cosim.
+"""
+
+from __future__ import annotations
+
+import ast
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+from .declarations import COMPONENTS, Component
+from .model_description import COSIMULATION_OPTIONS, finalize
+
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
+"""The uvms_cosim package folder whose modules are copied into the FMUs."""
+
+FMUS_DIR = PACKAGE_DIR.parent / "fmus"
+"""The per-FMU folders (slave module, readme, reference results)."""
+
+SLAVE_ENTRY = "fmi/slave_base.py"
+"""The module of the package that each FMU's slave imports."""
+
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def slave_module(name: str) -> Path:
+    """The slave module of FMU ``name``: ``fmus/<Name>/<name lower case>_slave.py``.
+
+    Its file name differs for each FMU because pythonfmu imports the slave module by
+    name, and a second FMU with the same module name in one process would silently
+    get the first one's class.
+    """
+    return FMUS_DIR / name / f"{name.lower()}_slave.py"
+
+
+def fmu_folders(root: Path | None = None, names: Iterable[str] | None = None
+                ) -> Iterator[tuple[str, Path]]:
+    """(name, folder) of the per-FMU folders ``<root>/<Name>``, created if missing.
+
+    ``root`` defaults to the repository's ``fmus`` folder, ``names`` to every FMU.
+    """
+    for name in COMPONENTS if names is None else names:
+        folder = Path(FMUS_DIR if root is None else root) / name
+        folder.mkdir(parents=True, exist_ok=True)
+        yield name, folder
+
+
+def embedded_modules(entry: str = SLAVE_ENTRY) -> list[str]:
+    """Package-relative paths of the modules an FMU needs, found from its imports.
+
+    Starting from ``entry`` (and ``fmi/embed.py``), follows every relative import
+    (``from .x import y``, ``from .. import x``) through the package, and adds the
+    ``__init__.py`` of every package on the way. Absolute imports (numpy, pythonfmu,
+    the standard library) are the host's or pythonfmu's business.
+    """
+    needed: set[str] = set()
+    todo = [entry, "fmi/embed.py", "__init__.py"]
+    while todo:
+        rel = todo.pop()
+        if rel in needed:
+            continue
+        path = PACKAGE_DIR / rel
+        if not path.is_file():
+            raise FileNotFoundError(f"uvms_cosim/{rel} is imported by the FMU slave but missing")
+        needed.add(rel)
+        package = Path(rel).parent
+        for parent in (package, *package.parents):
+            todo.append(str(parent / "__init__.py") if str(parent) != "." else "__init__.py")
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.ImportFrom) or node.level == 0:
+                continue
+            base = package
+            for _ in range(node.level - 1):
+                base = base.parent
+            parts = node.module.split(".") if node.module else []
+            target = base.joinpath(*parts)
+            candidates = [target] if parts else []
+            candidates += [target / alias.name for alias in node.names]
+            for cand in candidates:
+                if (PACKAGE_DIR / cand).with_suffix(".py").is_file():
+                    todo.append(str(cand.with_suffix(".py")))
+                elif (PACKAGE_DIR / cand / "__init__.py").is_file():
+                    todo.append(str(cand / "__init__.py"))
+    return sorted(str(Path(r)) for r in needed)
+
+
+def _stage(name: str, stage: Path) -> Path:
+    """Copy the slave and the embedded package into ``stage``; return the slave path."""
+    source = slave_module(name)
+    if not source.is_file():
+        raise FileNotFoundError(f"no slave module for {name}: {source}")
+    script = stage / source.name
+    shutil.copy2(source, script)
+    for rel in embedded_modules():
+        target = stage / "uvms_cosim" / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(PACKAGE_DIR / rel, target)
+    return script
+
+
+def install_guard(fmu_dir: Path, component: Component, guid: str) -> bool:
+    """Install the compiled FMI guard layer into an unzipped FMU, if it is available.
+
+    The guard (``uvms_cosim.fmi.guard.install``) renames pythonfmu's
+    ``binaries/linux64/<model>.so`` and puts its own ``<model>.so`` in its place.
+
+    Returns
+    -------
+    True if the guard was installed, False if the package ``uvms_cosim.fmi.guard``
+    does not exist.
+    """
+    # A folder without __init__.py (sources only, not built yet) is not a guard; a
+    # guard package that fails to import is an error, never a silent unguarded FMU.
+    if not (PACKAGE_DIR / "fmi" / "guard" / "__init__.py").is_file():
+        return False
+    try:
+        from . import guard
+    except ImportError as err:
+        if err.name != f"{__package__}.guard":
+            raise
+        return False
+    guard.install(fmu_dir, component, guid)
+    return True
+
+
+def _zip_dir(folder: Path, target: Path) -> None:
+    """Zip ``folder`` into ``target`` byte for byte reproducibly."""
+    files = sorted(p for p in folder.rglob("*")
+                   if p.is_file() and "__pycache__" not in p.relative_to(folder).parts)
+    tmp = target.with_suffix(".fmu.part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for path in files:
+            info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            mode = 0o755 if path.suffix in (".so", ".dll", ".dylib") else 0o644
+            info.external_attr = (0o100000 | mode) << 16
+            zf.writestr(info, path.read_bytes())
+    tmp.replace(target)
+
+
+def _forget_staged_modules(slave: str, before_modules: set[str], before_path: list[str]
+                           ) -> None:
+    # pythonfmu's builder imports the staged slave (and through it the staged package
+    # copy) into this process and leaves the staging folder on sys.path. A later load
+    # of the FMU in this process would reuse those modules instead of the FMU's own.
+    for name in set(sys.modules) - before_modules:
+        if name == slave or name.startswith("_uvms_cosim_"):
+            del sys.modules[name]
+    sys.path[:] = before_path
+
+
+def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = True) -> Path:
+    """Build FMU ``name`` into ``out_dir`` and return the path of ``<name>.fmu``.
+
+    ``guard=False`` leaves pythonfmu's binary unwrapped even when the FMI guard layer
+    is available (to tell a problem of the guard from one of the slave).
+
+    Raises
+    ------
+    KeyError
+        For a name that is not in ``declarations.COMPONENTS``.
+    """
+    from pythonfmu import FmuBuilder  # imported here: the FMUs never need the builder
+
+    component = COMPONENTS[name]
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    before_modules, before_path = set(sys.modules), list(sys.path)
+    with tempfile.TemporaryDirectory(prefix=f"uvms_{name}_") as tmp:
+        tmp = Path(tmp)
+        stage = tmp / "stage"
+        stage.mkdir()
+        script = _stage(name, stage)
+        try:
+            built = FmuBuilder.build_FMU(
+                script, dest=tmp / f"{name}.fmu", project_files=[stage / "uvms_cosim"],
+                **{k: v == "true" for k, v in COSIMULATION_OPTIONS.items()
+                   if k not in ("canNotUseMemoryManagementFunctions",
+                                "providesDirectionalDerivative")},
+            )
+        finally:
+            _forget_staged_modules(script.stem, before_modules, before_path)
+        unzipped = tmp / "fmu"
+        with zipfile.ZipFile(built) as zf:
+            zf.extractall(unzipped)
+        md_path = unzipped / "modelDescription.xml"
+        xml = finalize(md_path.read_bytes(), component)
+        md_path.write_bytes(xml)
+        guid = _guid(xml)
+        # The FMI guard hook: the only place where the unzipped FMU is modified after
+        # the model description is final and before it is zipped again.
+        if guard:
+            install_guard(unzipped, component, guid)
+        target = out_dir / f"{name}.fmu"
+        _zip_dir(unzipped, target)
+    return target
+
+
+def _guid(xml: bytes) -> str:
+    import xml.etree.ElementTree as ET
+
+    return ET.fromstring(xml).get("guid")
+
+
+def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None = None,
+               *, guard: bool = True) -> list[Path]:
+    """Build the FMUs ``names`` (default: all four) into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : destination folder, created if missing.
+    names : model names from ``declarations.COMPONENTS``; None builds every FMU.
+    guard : install the FMI guard layer when it is available (see :func:`build_fmu`).
+
+    Returns
+    -------
+    The paths of the built ``<Name>.fmu`` files, in the order of ``names``.
+    """
+    selected = list(COMPONENTS) if names is None else list(names)
+    unknown = [n for n in selected if n not in COMPONENTS]
+    if unknown:
+        raise KeyError(f"unknown FMU(s) {unknown}; known: {list(COMPONENTS)}")
+    if not _builder_has_binaries():
+        return _build_in_subprocess(Path(out_dir), selected, guard)
+    return [build_fmu(name, out_dir, guard=guard) for name in selected]
+
+
+def _builder_has_binaries() -> bool:
+    """False when ``pythonfmu`` in this process is a copy embedded in a loaded FMU.
+
+    Each FMU ships pythonfmu's Python files (without its binaries) in its resources
+    folder, which pythonfmu puts first on sys.path when the FMU is instantiated. A
+    process that loaded one of our FMUs before importing pythonfmu itself therefore
+    imports that copy, which cannot build FMUs.
+    """
+    from pythonfmu import FmuBuilder
+
+    return FmuBuilder.has_binary()
+
+
+def _build_in_subprocess(out_dir: Path, names: list[str], guard: bool) -> list[Path]:
+    """Run :func:`build_fmus` in a fresh interpreter, where the installed pythonfmu loads."""
+    code = (
+        "import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
+        "build_fmus(Path(sys.argv[1]), sys.argv[3:], guard=sys.argv[2] == 'guard')"
+    )
+    args = [sys.executable, "-c", code, str(out_dir), "guard" if guard else "no-guard", *names]
+    done = subprocess.run(args, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"building {names} failed:\n{done.stderr.strip()}")
+    return [out_dir / f"{name}.fmu" for name in names]

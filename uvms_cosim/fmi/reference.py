@@ -1,0 +1,164 @@
+"""Reference results of the FMUs in the FMI cross-check layout, from the in-process core.
+
+``python -m uvms_cosim.fmi.reference`` writes, in each ``fmus/<Name>/``:
+
+- ``<Name>_in.csv``: the inputs (FMUs with inputs), a piecewise-linear table that
+  is sampled by linear interpolation at each communication point and held over
+  the step;
+- ``<Name>_ref.csv``: the outputs every ``OUTPUT_INTERVAL`` s;
+- ``<Name>_ref.opt``: StartTime, StopTime, StepSize (the communication step) and
+  RelTol.
+
+The results come from the core objects (``components.build``) stepped as the
+co-simulation master steps the FMUs: at t_k = StartTime + k StepSize the inputs are
+set, the outputs read, and every component advances to t_k + StepSize. The tests
+run the built FMUs through fmpy the same way and compare.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from .components import build
+from .declarations import COMPONENTS
+
+START_TIME = 0.0
+STOP_TIME = 1.0
+STEP_SIZE = 1e-3
+OUTPUT_EVERY = 10
+"""Outputs are recorded every OUTPUT_EVERY communication steps (10 ms)."""
+REL_TOL = 1e-9
+"""Tolerance of a comparison with the reference: float noise only, see tests."""
+INPUT_TIMES = tuple(0.1 * k for k in range(11))
+
+
+def _vec(name: str) -> list[str]:
+    return [f"{name}[{k}]" for k in (1, 2, 3)]
+
+
+def input_table(name: str) -> tuple[list[str], np.ndarray]:
+    """(input names, rows of [time, inputs...]) of the reference input of FMU ``name``.
+
+    UvmsArm gets armature voltages that move every joint; the controllers get the
+    default reference trajectory with a decaying, oscillating tracking error and
+    currents of the right size, so that every term of the control laws is exercised.
+    """
+    component = COMPONENTS[name]
+    names = component.names("input")
+    t = np.array(INPUT_TIMES)
+    columns: dict[str, np.ndarray] = {}
+    if name == "UvmsArm":
+        for j, (mean, amp) in enumerate(((120.0, 60.0), (40.0, 30.0), (15.0, 10.0))):
+            columns[f"u_e[{j + 1}]"] = mean + amp * np.sin(2.0 * math.pi * t + j)
+    else:
+        trajectory = build("JointTrajectory")
+        # (3 signals, 11 times, 3 joints)
+        q_d, dq_d, ddq_d = np.array([trajectory.evaluate(float(x)) for x in t]).transpose(1, 0, 2)
+        error = np.exp(-2.0 * t)[:, None] * np.array([0.05, -0.08, 0.03])
+        signals = {
+            "q_d": q_d, "dq_d": dq_d, "ddq_d": ddq_d,
+            "q": q_d - error * np.cos(3.0 * t)[:, None],
+            "dq": dq_d + 0.5 * error * np.sin(3.0 * t)[:, None],
+            "i": np.array([20.0, 35.0, 12.0]) * (1.0 + 0.2 * np.sin(5.0 * t))[:, None],
+        }
+        for signal, values in signals.items():
+            for j in range(3):
+                columns[f"{signal}[{j + 1}]"] = values[:, j]
+    rows = np.column_stack([t] + [columns[n] for n in names]) if names else np.empty((0, 1))
+    return names, rows
+
+
+def inputs_at(rows: np.ndarray, t: float) -> list[float]:
+    """The inputs at time t: linear interpolation of the table ``rows``."""
+    return [float(np.interp(t, rows[:, 0], rows[:, j])) for j in range(1, rows.shape[1])]
+
+
+def reference_result(name: str) -> tuple[list[str], np.ndarray]:
+    """(output names, rows of [time, outputs...]) of FMU ``name`` from the core."""
+    component = COMPONENTS[name]
+    in_names, table = input_table(name)
+    out_names = component.names("output")
+    core = build(name)
+    n = round((STOP_TIME - START_TIME) / STEP_SIZE)
+    if name == "UvmsArm":
+        core.reset(START_TIME)
+    rows = []
+    for k in range(n + 1):
+        t = START_TIME + k * STEP_SIZE
+        u = dict(zip(in_names, inputs_at(table, t))) if in_names else {}
+        if name == "UvmsArm":
+            out = [*core.x, *core.end_effector(), *core.external_torque()]
+        elif name == "JointTrajectory":
+            q_d, dq_d, ddq_d = core.evaluate(t)
+            out = [*q_d, *dq_d, *ddq_d, *core.end_effector(q_d)]
+        else:
+            args = [[u[x] for x in _vec(s)] if f"{s}[1]" in u else [0.0, 0.0, 0.0]
+                    for s in ("q", "dq", "i", "q_d", "dq_d", "ddq_d")]
+            out = list(core.output(*args))
+            if name == "NNController":
+                out += [*core.xi, *core.eta, core.V1_value, core.W1_norm, core.W2_norm]
+        if k % OUTPUT_EVERY == 0:
+            rows.append([t, *out])
+        if k == n:
+            break
+        if name == "UvmsArm":
+            core.step(t, STEP_SIZE, [u[x] for x in _vec("u_e")])
+        elif name != "JointTrajectory":
+            core.step(STEP_SIZE)
+    return out_names, np.array(rows)
+
+
+def write_csv(path: Path, names: list[str], rows: np.ndarray) -> None:
+    """A cross-check CSV: header ``time,<names>``, values with 17 significant digits."""
+    lines = [",".join(["time", *names])]
+    lines += [",".join(repr(float(v)) for v in row) for row in rows]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    """(names after time, rows) of a CSV written by :func:`write_csv`."""
+    lines = Path(path).read_text(encoding="utf-8").splitlines()
+    names = lines[0].split(",")
+    if names[0] != "time":
+        raise ValueError(f"{path}: first column must be 'time', got '{names[0]}'")
+    rows = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
+    return names[1:], rows
+
+
+def write_references(root: Path | None = None, names: Iterable[str] | None = None
+                     ) -> list[Path]:
+    """Write the reference files of ``names`` (default: every FMU) under ``root``.
+
+    Parameters
+    ----------
+    root : folder holding the FMU folders; default the repository's ``fmus``.
+    names : model names; None writes all.
+
+    Returns
+    -------
+    The paths written.
+    """
+    from .build import fmu_folders
+
+    written = []
+    for name, folder in fmu_folders(root, names):
+        in_names, table = input_table(name)
+        if in_names:
+            write_csv(folder / f"{name}_in.csv", in_names, table)
+            written.append(folder / f"{name}_in.csv")
+        out_names, rows = reference_result(name)
+        write_csv(folder / f"{name}_ref.csv", out_names, rows)
+        opt = folder / f"{name}_ref.opt"
+        opt.write_text(f"StartTime, {START_TIME!r}\nStopTime, {STOP_TIME!r}\n"
+                       f"StepSize, {STEP_SIZE!r}\nRelTol, {REL_TOL!r}\n", encoding="utf-8")
+        written += [folder / f"{name}_ref.csv", opt]
+    return written
+
+
+if __name__ == "__main__":
+    for path in write_references():
+        print(path)
