@@ -21,7 +21,7 @@ from .cosim.scenario import ALGORITHMS, ScenarioError
 from .cosim.service import DEFAULT_FMU_DIR, Prepared, build_missing, execute, prepare
 from .studies.figures import Curves, write_figures
 from .studies.metrics import metrics_table
-from .studies.run_metrics import pulse_of, run_metrics
+from .studies.run_metrics import controller_of, pulse_of, run_metrics
 
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
@@ -75,7 +75,7 @@ def _write_run(folder: Path, prepared: Prepared, result: RunResult, metrics: dic
 def _curves(prepared: Prepared, result: RunResult) -> Curves:
     system = prepared.system
     return Curves(system.scenario.name, result.time, result.signals(), system.roles,
-                  pulse_of(system))
+                  pulse_of(system), controller_of(system))
 
 
 def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_process: bool,
@@ -191,7 +191,8 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
             metrics.append(json.loads((folder / "metrics.json").read_text(encoding="utf-8")))
             time, columns, data = read_csv(folder / "results.csv")
             signals = {c: data[:, j] for j, c in enumerate(columns)}
-            curves.append(Curves(label, time, signals, p.system.roles, pulse_of(p.system)))
+            curves.append(Curves(label, time, signals, p.system.roles, pulse_of(p.system),
+                                 controller_of(p.system)))
         table = metrics_table(list(zip(labels, metrics)))
         (staging.path / "metrics.md").write_text(table + "\n", encoding="utf-8")
         write_json(staging.path / "metrics.json", {"scenarios": labels,

@@ -24,6 +24,12 @@ def pulse_of(system: System) -> tuple[float, float]:
     return out[0], out[1]
 
 
+def controller_of(system: System) -> str | None:
+    """Model name of the instance whose output is the voltage role ``u``, if any."""
+    inst = system.roles.get("u", (None, ""))[0]
+    return system.models[inst].model_name if inst is not None else None
+
+
 def run_metrics(prepared: Prepared, result: RunResult, overrides: Sequence[str]) -> dict:
     """metrics.json of one run."""
     system = prepared.system
