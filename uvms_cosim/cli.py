@@ -15,6 +15,7 @@ import time as _time
 from collections.abc import Sequence
 from pathlib import Path
 
+from . import __version__
 from .cosim.master import InitializationError, RunResult
 from .cosim.output import Staging, read_csv, write_csv, write_json
 from .cosim.scenario import ALGORITHMS, ScenarioError
@@ -214,6 +215,33 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
     return EXIT_FAILED if partial else 0
 
 
+def plot_command(files: Sequence[Path], out: Path | None, labels: Sequence[str],
+                 roles: Sequence[str]) -> int:
+    """``uvms-cosim plot``: the figures of results CSVs already on disk."""
+    from .studies.replot import ReplotError, replot
+
+    given = {}
+    for text in roles:
+        role, eq, target = text.partition("=")
+        if not eq or "." not in target:
+            raise CommandError(f"--role {text}: expected ROLE=INSTANCE.VARIABLE")
+        given[role.strip()] = target.strip()
+    out = Path(out) if out is not None else Path("results") / "plot"
+    staging = Staging(out)
+    try:
+        written = replot([Path(f) for f in files], staging.path, labels, given)
+        staging.commit()
+    except ReplotError as exc:
+        staging.discard()
+        raise CommandError(str(exc)) from None
+    except BaseException:
+        staging.discard()
+        raise
+    for path in written:
+        print(out / path.name)
+    return 0
+
+
 # --------------------------------------------------------------------------- argparse
 def _set_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[],
@@ -232,6 +260,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="uvms-cosim",
         description="Co-simulation of the robust NN control of an underwater "
                     "vehicle-manipulator arm (FMI 2.0 co-simulation FMUs).")
+    parser.add_argument("--version", action="version", version=f"uvms-cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def run_options(p: argparse.ArgumentParser) -> None:
@@ -266,6 +295,21 @@ def _parser() -> argparse.ArgumentParser:
                        description="Build every built-in FMU.")
     p.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, metavar="DIR",
                    help="output folder (default: build/fmus)")
+    p = sub.add_parser("plot", help="draw the figures of results CSVs already on disk",
+                       description="Draw the figures of run/compare from results CSVs "
+                                   "(results.csv, the CSV of the libcosim runner, or one "
+                                   "of another master), overlaid when several.")
+    p.add_argument("files", nargs="+", type=Path, metavar="RESULTS.csv",
+                   help="results files (time first, one column per instance.variable)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default: results/plot)")
+    p.add_argument("--label", dest="labels", action="append", default=[], metavar="NAME",
+                   help="legend label of each file, in order (default: the scenario in "
+                        "a metrics.json beside it, else the file name)")
+    p.add_argument("--role", dest="roles", action="append", default=[],
+                   metavar="ROLE=INSTANCE.VARIABLE",
+                   help="the signal of a role (q, q_d, ee, ee_d, u, i, W1_norm, W2_norm, "
+                        "V1) when its name does not tell")
     _validate_parser(sub)
     _export_ssp_parser(sub)
     _sweep_parser(sub)
@@ -406,6 +450,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                       args.fmu_dir)
         if args.command == "sweep":
             return sweep_command(args)
+        if args.command == "plot":
+            return plot_command(args.files, args.out, args.labels, args.roles)
         if args.command == "compare":
             return compare_command(args.scenarios, args.out, args.overrides,
                                    args.in_process, args.algorithm, args.fmu_dir,

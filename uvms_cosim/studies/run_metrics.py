@@ -40,6 +40,7 @@ def run_metrics(prepared: Prepared, result: RunResult, overrides: Sequence[str])
         scenario=system.scenario.name,
         scenario_file=str(system.scenario.file),
         description=system.scenario.description,
+        controller=controller_of(system),
         overrides=list(overrides),
         mode="in-process" if prepared.in_process else "fmi",
         algorithm=prepared.algorithm,
