@@ -8,6 +8,7 @@ initialization), reported as one line on stderr, with nothing written.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -81,9 +82,11 @@ def _curves(prepared: Prepared, result: RunResult) -> Curves:
 
 def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_process: bool,
                 algorithm: str | None, fmu_dir: Path, figures: bool = True,
-                progress: bool = True) -> int:
+                progress: bool = True, stop: float | None = None,
+                step: float | None = None) -> int:
     """``uvms-cosim run``: one scenario into ``out`` (default results/<stem>)."""
-    prepared = prepare(scenario, overrides, in_process, algorithm, fmu_dir)
+    prepared = prepare(scenario, overrides, in_process, algorithm, fmu_dir, stop=stop,
+                       step=step)
     result = _execute(prepared, progress)
     out = Path(out) if out is not None else Path("results") / Path(scenario).stem
     metrics = run_metrics(prepared, result, overrides)
@@ -108,9 +111,13 @@ def _execute(prepared: Prepared, progress: bool) -> RunResult:
 
 
 def _child_command(scenario: str, out: Path, overrides: Sequence[str], in_process: bool,
-                   algorithm: str | None, fmu_dir: Path) -> list[str]:
+                   algorithm: str | None, fmu_dir: Path, stop: float | None,
+                   step: float | None) -> list[str]:
     cmd = [sys.executable, "-m", "uvms_cosim", "run", scenario, "--out", str(out),
            "--quiet", "--no-figures", "--fmu-dir", str(fmu_dir)]
+    for option, value in (("--stop", stop), ("--step", step)):
+        if value is not None:
+            cmd += [option, repr(value)]
     for text in overrides:
         cmd += ["--set", text]
     if in_process:
@@ -154,7 +161,8 @@ def _run_children(commands: Sequence[list[str]], labels: Sequence[str], workers:
 def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Sequence[str],
                     in_process: bool, algorithm: str | None, fmu_dir: Path,
                     figures: bool = True, progress: bool = True,
-                    workers: int | None = None) -> int:
+                    workers: int | None = None, stop: float | None = None,
+                    step: float | None = None) -> int:
     """``uvms-cosim compare``: several scenarios, overlaid figures and one metrics table.
 
     Every scenario is checked first, so that a bad one stops the comparison before
@@ -163,7 +171,8 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
     FMUs that embed Python share their host's interpreter, so a fresh process per
     run keeps one run's module state out of the next.
     """
-    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir) for s in scenarios]
+    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir, stop=stop, step=step)
+                for s in scenarios]
     labels: list[str] = []
     for p in prepared:
         label, k = p.system.scenario.name, 2
@@ -174,7 +183,7 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
     staging = Staging(out)
     try:
         commands = [_child_command(s, staging.path / label, overrides, in_process, algorithm,
-                                   fmu_dir) for s, label in zip(scenarios, labels)]
+                                   fmu_dir, stop, step) for s, label in zip(scenarios, labels)]
         workers = max(1, min(len(commands), workers or 1))
         children = _run_children(commands, labels, workers)
         for label, child in zip(labels, children):
@@ -249,6 +258,14 @@ def _set_option(p: argparse.ArgumentParser) -> None:
                    help="override a parameter (repeatable), e.g. plant.m[3]=3")
 
 
+def _experiment_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--stop", type=float, metavar="T",
+                   help="stop time in s (default: the scenario's)")
+    p.add_argument("--step", type=float, metavar="H",
+                   help="communication step in s; must divide the interval (default: "
+                        "the scenario's)")
+
+
 def _fmu_dir_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, metavar="DIR",
                    help="folder of the built-in FMUs, built there when missing "
@@ -270,6 +287,7 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--algorithm", choices=ALGORITHMS,
                        help="communication algorithm (default: the scenario's)")
         _fmu_dir_option(p)
+        _experiment_options(p)
         p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -345,10 +363,12 @@ def _export_ssp_parser(sub) -> None:
                    help="write OspSystemStructure.xml and the FMUs into the folder --out")
     _set_option(p)
     _fmu_dir_option(p)
+    _experiment_options(p)
 
 
 def export_ssp_command(scenario: str, out: Path, osp: bool, overrides: Sequence[str],
-                       fmu_dir: Path) -> int:
+                       fmu_dir: Path, stop: float | None = None,
+                       step: float | None = None) -> int:
     """``uvms-cosim export-ssp``: the scenario as an SSP archive or an OSP folder."""
     from .export.ssp import export
 
@@ -357,7 +377,7 @@ def export_ssp_command(scenario: str, out: Path, osp: bool, overrides: Sequence[
         raise CommandError(f"--out {out}: expected a file name ending in .ssp")
     try:
         written = export(scenario, out, osp=osp, overrides=overrides, fmu_dir=fmu_dir,
-                         build=build_missing)
+                         build=build_missing, stop=stop, step=step)
     except OSError as exc:
         raise CommandError(str(exc)) from None
     print(written)
@@ -384,6 +404,7 @@ def _sweep_parser(sub) -> None:
     p.add_argument("--retry-failed", action="store_true",
                    help="with --resume, run the failed cases again as well")
     _fmu_dir_option(p)
+    _experiment_options(p)
     p.add_argument("--tls-ca-file", default=None, help="CA certificate of a TLS cluster")
     p.add_argument("--tls-cert", default=None, help="this client's TLS certificate")
     p.add_argument("--tls-key", default=None, help="this client's TLS private key")
@@ -414,6 +435,9 @@ def sweep_command(args: argparse.Namespace) -> int:
     try:
         security = tls_security(args.tls_ca_file, args.tls_cert, args.tls_key)
         spec = load_sweep(args.sweep)
+        changed = {k: v for k, v in (("stop", args.stop), ("step", args.step)) if v is not None}
+        if changed:
+            spec = dataclasses.replace(spec, experiment={**spec.experiment, **changed})
         out = args.out or Path("results") / f"sweep-{spec.name}"
         outcome = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                             security=security, resume=args.resume,
@@ -447,7 +471,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return validate_command(args.fmus, args.fmu_dir)
         if args.command == "export-ssp":
             return export_ssp_command(args.scenario, args.out, args.osp, args.overrides,
-                                      args.fmu_dir)
+                                      args.fmu_dir, args.stop, args.step)
         if args.command == "sweep":
             return sweep_command(args)
         if args.command == "plot":
@@ -455,10 +479,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "compare":
             return compare_command(args.scenarios, args.out, args.overrides,
                                    args.in_process, args.algorithm, args.fmu_dir,
-                                   not args.no_figures, not args.quiet, args.jobs)
+                                   not args.no_figures, not args.quiet, args.jobs,
+                                   args.stop, args.step)
         common = dict(overrides=args.overrides, in_process=args.in_process,
                       algorithm=args.algorithm, fmu_dir=args.fmu_dir,
-                      figures=not args.no_figures, progress=not args.quiet)
+                      figures=not args.no_figures, progress=not args.quiet,
+                      stop=args.stop, step=args.step)
         return run_command(args.scenario, args.out, **common)
     except (ScenarioError, CommandError) as exc:
         print(f"uvms-cosim: error: {exc}", file=sys.stderr)

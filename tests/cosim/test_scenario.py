@@ -320,8 +320,9 @@ def test_outputs_cannot_be_set(tmp_path):
                                 "Boolean: expected a Boolean (true or false), got 'yes'"),
     ("plant.m1=2", "--set plant.m1=2: plant (UvmsArm) has no variable 'm1' (did you mean "
                    "'m[1]'?)"),
-    ("plant.m=2", "--set plant.m=2: 'plant.m' is a vector (m[1..3]); set its elements one by "
-                  "one, e.g. plant.m[1]=..."),
+    ("plant.m=2", "--set plant.m=2: 'plant.m' is a vector (m[1..3]); expected a list of 3 "
+                  "values, e.g. plant.m=[..., ..., ...], or one element, e.g. "
+                  "plant.m[1]=..."),
     ("arm.m[1]=2", "--set arm.m[1]=2: unknown instance 'arm'; the instances are plant, traj, "
                    "ctrl"),
     ("plant.m[1]", "--set plant.m[1]: expected INSTANCE.VARIABLE=VALUE"),

@@ -43,6 +43,7 @@ the file, the entry and what was expected.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import re
@@ -349,6 +350,32 @@ def _experiment(file, table: object) -> Experiment:
         raise ScenarioError(file, "experiment.algorithm",
                             f"expected one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
     return Experiment(float(start), float(stop), float(step), algorithm)
+
+
+def with_experiment(scenario: Scenario, stop: float | None = None,
+                    step: float | None = None) -> Scenario:
+    """The scenario with its stop time and communication step replaced where given
+    (``--stop``, ``--step``), checked like the file's own ``[experiment]``.
+
+    Raises
+    ------
+    ScenarioError
+        With the entry ``--stop`` or ``--step`` for a value that is not a number > 0,
+        a stop not after the start, or a step that does not divide the interval.
+    """
+    if stop is None and step is None:
+        return scenario
+    exp = scenario.experiment
+    table = {"start": exp.start, "stop": exp.stop if stop is None else stop,
+             "step": exp.step if step is None else step, "algorithm": exp.algorithm}
+    try:
+        changed = _experiment(scenario.file, table)
+    except ScenarioError as exc:
+        option = {"experiment.stop": "--stop", "experiment.step": "--step"}[exc.entry]
+        if option == "--step" and step is None:
+            option = "--stop"
+        raise ScenarioError(scenario.file, option, exc.message) from None
+    return dataclasses.replace(scenario, experiment=changed)
 
 
 def _component(file, path: Path, instance: str, table: object) -> ComponentSpec:
@@ -689,19 +716,35 @@ def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
             raise ScenarioError(file, entry, f"unknown instance '{inst}'; the instances are "
                                 + ", ".join(models))
         model = models[inst]
+        text_value = raw.strip()
+        is_list = text_value.startswith("[") and text_value.endswith("]")
         if var not in model.variables:
             names = model.expand(var)
-            if names:
+            if not names:
+                raise ScenarioError(file, entry, _unknown_variable(model, inst, var,
+                                                                   "variable"))
+            if not is_list:
                 raise ScenarioError(file, entry, f"'{inst}.{var}' is a vector "
-                                    f"({var}[1..{len(names)}]); set its elements one by one, "
+                                    f"({var}[1..{len(names)}]); expected a list of "
+                                    f"{len(names)} values, e.g. {inst}.{var}=[" +
+                                    ", ".join(["..."] * len(names)) + f"], or one element, "
                                     f"e.g. {inst}.{var}[1]=...")
-            raise ScenarioError(file, entry, _unknown_variable(model, inst, var, "variable"))
-        variable = _settable(file, entry, model, inst, var)
-        try:
-            values[inst][var] = coerce_value(variable, raw, text=True)
-        except ValueError as exc:
-            raise ScenarioError(file, entry, f"'{inst}.{var}' is {variable.type}: {exc}") \
-                from None
+            items = [s.strip() for s in text_value[1:-1].split(",")] \
+                if text_value[1:-1].strip() else []
+            if len(items) != len(names):
+                raise ScenarioError(file, entry, f"expected {len(names)} values for "
+                                    f"{var}[1..{len(names)}], got {len(items)}")
+        elif is_list:
+            raise ScenarioError(file, entry, f"'{inst}.{var}' is a scalar, got a list")
+        else:
+            names, items = [var], [raw]
+        for name, item in zip(names, items):
+            variable = _settable(file, entry, model, inst, name)
+            try:
+                values[inst][name] = coerce_value(variable, item, text=True)
+            except ValueError as exc:
+                raise ScenarioError(file, entry, f"'{inst}.{name}' is {variable.type}: "
+                                    f"{exc}") from None
 
     connections: list[Connection] = []
     fed_by: dict[tuple[str, str], tuple[str, int]] = {}

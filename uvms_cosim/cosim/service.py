@@ -12,7 +12,14 @@ from pathlib import Path
 
 from .master import AlgebraicLoopError, RunResult, exchange_order, run
 from .progress import Progress
-from .scenario import ScenarioError, System, load_models, load_scenario, resolve
+from .scenario import (
+    ScenarioError,
+    System,
+    load_models,
+    load_scenario,
+    resolve,
+    with_experiment,
+)
 
 DEFAULT_FMU_DIR = Path("build/fmus")
 """Where the built-in FMUs are looked for, and built when missing."""
@@ -37,17 +44,19 @@ def build_missing(names: Sequence[str], fmu_dir: Path) -> None:
 
 def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process: bool = False,
             algorithm: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
-            build: bool = True) -> Prepared:
+            build: bool = True, stop: float | None = None,
+            step: float | None = None) -> Prepared:
     """Load and check a scenario against its FMUs (or the declarations, in process).
 
-    ``build`` builds missing built-in FMUs into ``fmu_dir``.
+    ``build`` builds missing built-in FMUs into ``fmu_dir``; ``stop`` and ``step``
+    replace the scenario's (``--stop``, ``--step``).
 
     Raises
     ------
     ScenarioError
         For any problem with the scenario, its FMUs or the overrides.
     """
-    scenario = load_scenario(scenario_file)
+    scenario = with_experiment(load_scenario(scenario_file), stop, step)
     if in_process:
         from .in_process import builtin_models, check
 

@@ -46,6 +46,7 @@ from ..cosim.scenario import (
     load_models,
     load_scenario,
     resolve,
+    with_experiment,
 )
 from ..cosim.service import DEFAULT_FMU_DIR
 
@@ -352,8 +353,11 @@ def write_osp(system: System, out: str | Path) -> Path:
 
 def load_system(scenario_file: str | Path, overrides: Sequence[str] = (),
                 fmu_dir: str | Path = DEFAULT_FMU_DIR,
-                build: Callable[[Sequence[str], Path], None] | None = None) -> System:
+                build: Callable[[Sequence[str], Path], None] | None = None,
+                stop: float | None = None, step: float | None = None) -> System:
     """Read and check a scenario against its FMU files, as ``uvms-cosim run`` does.
+
+    ``stop`` and ``step`` replace the scenario's where given.
 
     Parameters
     ----------
@@ -367,15 +371,18 @@ def load_system(scenario_file: str | Path, overrides: Sequence[str] = (),
     ScenarioError
         For any problem with the scenario, its FMUs or an override.
     """
-    scenario = load_scenario(scenario_file)
+    scenario = with_experiment(load_scenario(scenario_file), stop, step)
     models: dict[str, ModelInfo] = load_models(scenario, fmu_dir, build)
     return resolve(scenario, models, overrides)
 
 
 def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
            overrides: Iterable[str] = (), fmu_dir: str | Path = DEFAULT_FMU_DIR,
-           build: Callable[[Sequence[str], Path], None] | None = None) -> Path:
+           build: Callable[[Sequence[str], Path], None] | None = None,
+           stop: float | None = None, step: float | None = None) -> Path:
     """Export a scenario as an SSP archive (or, with ``osp``, an OSP system structure).
+
+    ``stop`` and ``step`` replace the scenario's default experiment where given.
 
     Parameters
     ----------
@@ -395,7 +402,7 @@ def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
     ScenarioError
         For any problem with the scenario, its FMUs or an override.
     """
-    system = load_system(scenario_file, list(overrides), fmu_dir, build)
+    system = load_system(scenario_file, list(overrides), fmu_dir, build, stop, step)
     return write_osp(system, out) if osp else write_ssp(system, out)
 
 
