@@ -403,6 +403,10 @@ def _sweep_parser(sub) -> None:
                    help="continue the sweep in DIR; finished cases are not run again")
     p.add_argument("--retry-failed", action="store_true",
                    help="with --resume, run the failed cases again as well")
+    p.add_argument("--list", action="store_true",
+                   help="print the cases (with their overrides) and their count; run nothing")
+    p.add_argument("--limit", type=int, metavar="N",
+                   help="run only the first N cases (a quick look before a long sweep)")
     _fmu_dir_option(p)
     _experiment_options(p)
     p.add_argument("--tls-ca-file", default=None, help="CA certificate of a TLS cluster")
@@ -420,6 +424,8 @@ def sweep_command(args: argparse.Namespace) -> int:
     from .studies.sweep import (
         SweepError,
         SweepInterruptedError,
+        case_listing,
+        expand_cases,
         load_sweep,
         run_sweep,
         tls_security,
@@ -432,21 +438,29 @@ def sweep_command(args: argparse.Namespace) -> int:
     if args.retry_failed and not args.resume:
         print("uvms-cosim sweep: --retry-failed needs --resume", file=sys.stderr)
         return 2
+    if args.limit is not None and args.limit < 1:
+        print("uvms-cosim sweep: --limit must be >= 1", file=sys.stderr)
+        return 2
     try:
         security = tls_security(args.tls_ca_file, args.tls_cert, args.tls_key)
         spec = load_sweep(args.sweep)
         changed = {k: v for k, v in (("stop", args.stop), ("step", args.step)) if v is not None}
         if changed:
             spec = dataclasses.replace(spec, experiment={**spec.experiment, **changed})
+        if args.list:
+            print(case_listing(expand_cases(spec)[:args.limit]))
+            return 0
         out = args.out or Path("results") / f"sweep-{spec.name}"
         outcome = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                             security=security, resume=args.resume,
-                            retry_failed=args.retry_failed, fmu_dir=args.fmu_dir)
+                            retry_failed=args.retry_failed, fmu_dir=args.fmu_dir,
+                            limit=args.limit)
     except (SweepError, StoreError, ValueError) as exc:
         print(f"uvms-cosim sweep: {exc}", file=sys.stderr)
         return 2
     except SweepInterruptedError as exc:
-        print(f"\nuvms-cosim sweep: {exc}", file=sys.stderr)
+        end_of_bar = "\n" if sys.stderr.isatty() else ""  # the bar is drawn on a terminal
+        print(f"{end_of_bar}uvms-cosim sweep: {exc}", file=sys.stderr)
         return 130
     except OSError as exc:  # the scheduler is unreachable (TimeoutError is an OSError)
         print(f"uvms-cosim sweep: cannot use the cluster: {exc}; the store keeps every "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import sqlite3
@@ -341,19 +342,27 @@ def test_cli_survives_ctrl_c_and_a_killed_client(fmu_dir, scenarios, tmp_path):
            str(out), "--fmu-dir", str(fmu_dir)]
 
     def start_and_stop(extra: list[str], sig: int, after: int) -> subprocess.CompletedProcess:
+        # A session of its own, so that Ctrl-C can reach the whole process group, the
+        # local cluster's workers included, as a terminal's does.
         proc = subprocess.Popen(cmd + extra, cwd=tmp_path, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+                                stderr=subprocess.PIPE, text=True, start_new_session=True)
         deadline = time.monotonic() + 120
         while done_count(out / "sweep.sqlite") < after:
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
-        proc.send_signal(sig)
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=60)
         return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
 
     first = start_and_stop([], signal.SIGINT, 2)
     assert first.returncode == 130, first.stderr
-    assert "continue with --resume" in first.stderr
+    # One line, without a traceback or a warning from any worker.
+    assert re.fullmatch(r"uvms-cosim sweep: interrupted after \d+ cases; every finished case "
+                        rf"is in {re.escape(str(out / 'sweep.sqlite'))}; continue with "
+                        r"--resume\n", first.stderr), first.stderr
     refused = run_cli(cmd[1:], cwd=tmp_path)
     assert refused.returncode == 2 and "--resume" in refused.stderr
     second = start_and_stop(["--resume"], signal.SIGKILL, done_count(out / "sweep.sqlite") + 2)
@@ -364,3 +373,37 @@ def test_cli_survives_ctrl_c_and_a_killed_client(fmu_dir, scenarios, tmp_path):
     assert f"10 cases: 10 done, 0 failed, 0 not run ({10 - before} run now)" in last.stdout
     rows = results(out)
     assert len(rows) == 10 and all(r.runs == 1 for r in rows.values())
+
+
+def test_limit_runs_and_reports_only_the_first_cases(client, fmu_dir, scenarios, tmp_path):
+    sweep = write_sweep(tmp_path, scenarios, "[seeds]\ncount = 3\n[experiment]\nstop = 0.05\n")
+    spec = load_sweep(sweep)
+    first = expand_cases(spec)[:2]
+    outcome = run_sweep(spec, tmp_path / "out", client=client, fmu_dir=fmu_dir,
+                        progress_stream=None, limit=2)
+    assert (outcome.total, outcome.ran, outcome.done) == (2, 2, 2)
+    assert set(results(tmp_path / "out")) == {c.case_id for c in first}
+
+
+def test_list_prints_the_cases_and_runs_nothing(scenarios, tmp_path):
+    sweep = write_sweep(tmp_path, scenarios,
+                        "[seeds]\ncount = 2\n[grid]\n\"plant.m[3]\" = [2.0, 3.0]\n")
+    done = run_cli(["-m", "uvms_cosim", "sweep", str(sweep), "--list", "--out",
+                    str(tmp_path / "out")], cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == [
+        "    1  NN  plant.m[3]=2.0 plant.seed=1",
+        "    2  NN  plant.m[3]=2.0 plant.seed=2",
+        "    3  NN  plant.m[3]=3.0 plant.seed=1",
+        "    4  NN  plant.m[3]=3.0 plant.seed=2",
+        "    5  PD  plant.m[3]=2.0 plant.seed=1",
+        "    6  PD  plant.m[3]=2.0 plant.seed=2",
+        "    7  PD  plant.m[3]=3.0 plant.seed=1",
+        "    8  PD  plant.m[3]=3.0 plant.seed=2",
+        "8 cases"]
+    assert not (tmp_path / "out").exists()
+    limited = run_cli(["-m", "uvms_cosim", "sweep", str(sweep), "--list", "--limit", "1"],
+                      cwd=tmp_path)
+    assert limited.stdout == "    1  NN  plant.m[3]=2.0 plant.seed=1\n1 case\n"
+    bad = run_cli(["-m", "uvms_cosim", "sweep", str(sweep), "--limit", "0"], cwd=tmp_path)
+    assert (bad.returncode, bad.stderr) == (2, "uvms-cosim sweep: --limit must be >= 1\n")

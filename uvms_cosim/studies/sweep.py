@@ -211,6 +211,15 @@ class Case:
     params: dict[str, Value]
 
 
+def case_listing(cases: Sequence[Case]) -> str:
+    """One line per case (position, scenario label, overrides), then the count."""
+    width = max((len(c.scenario) for c in cases), default=0)
+    lines = [f"{c.index + 1:>5}  {c.scenario:<{width}}  {' '.join(c.overrides)}".rstrip()
+             for c in cases]
+    lines.append(f"{len(cases)} case{'s' if len(cases) != 1 else ''}")
+    return "\n".join(lines)
+
+
 def unit_draw(seed: int, draw: int, target: str) -> float:
     """A uniform number in (0, 1) determined by ``(seed, draw, target)`` alone.
 
@@ -793,7 +802,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None,
                            processes=True, host="127.0.0.1", protocol="tcp://",
                            dashboard_address=None,
                            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                           worker_dashboard_address=None)
+                           worker_dashboard_address=None,
+                           preload=[f"{__package__}.sweep_worker"])
     try:
         with Client(cluster) as client:
             yield client
@@ -910,7 +920,8 @@ def builtin_fmus(spec: SweepSpec, fmu_dir: str | Path) -> dict[str, bytes]:
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None,
               scheduler: str | None = None, security=None, resume: bool = False,
               retry_failed: bool = False, fmu_dir: str | Path = "build/fmus",
-              client=None, progress_stream="stderr", report: bool = True) -> SweepOutcome:
+              client=None, progress_stream="stderr", report: bool = True,
+              limit: int | None = None) -> SweepOutcome:
     """Run every unfinished case of a sweep on Dask and record each result at once.
 
     Parameters
@@ -924,8 +935,10 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
     retry_failed : with ``resume``, run the failed cases again too.
     fmu_dir : folder of the client's built-in FMUs (built there when missing).
     client : an existing ``distributed.Client`` to use instead (not closed).
-    progress_stream : where the progress bar goes ("stderr": sys.stderr); None for none.
+    progress_stream : where the progress bar goes ("stderr": sys.stderr when it is a
+        terminal, else nowhere); None for none.
     report : write the CSV, summaries, plots and worst cases at the end.
+    limit : run (and report) only the first ``limit`` cases of the sweep.
 
     Returns
     -------
@@ -941,9 +954,10 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
         On Ctrl-C; every result received so far is in the store.
     """
     if progress_stream == "stderr":
-        progress_stream = sys.stderr
+        # A redrawn line is for a person watching; in a log it is noise.
+        progress_stream = sys.stderr if sys.stderr.isatty() else None
     out_dir = Path(out_dir)
-    cases = expand_cases(spec)
+    cases = expand_cases(spec)[:limit]
     by_id = {c.case_id: c for c in cases}
     store = SweepStore.open(out_dir / STORE_NAME, resume=resume)
     try:
