@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import io
 import json
+import os
+import pty
 import subprocess
 import sys
 from pathlib import Path
@@ -197,6 +199,44 @@ def test_compare_writes_one_table_and_overlays(tmp_path, fmu_dir):
         assert (out / name).is_file()
     assert (out / "paper-nn" / "results.csv").is_file()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".cmp.")]
+    # Not on a terminal: one line as each run starts and ends.
+    assert [line.split(" in ")[0] for line in done.stderr.splitlines()] == [
+        "running paper-nn", "finished paper-nn", "running paper-pd", "finished paper-pd"]
+
+
+@pytest.mark.fmi
+def test_compare_progress_on_a_terminal_and_under_quiet(tmp_path, fmu_dir):
+    nn, pd = short(tmp_path, "paper-nn"), short(tmp_path, "paper-pd")
+    quiet = cli("compare", nn, pd, "--out", tmp_path / "q", "--fmu-dir", fmu_dir, "--quiet",
+                "--no-figures")
+    assert (quiet.returncode, quiet.stderr) == (0, "")
+    # On a terminal each run redraws its own progress line, as `run` does.
+    leader, follower = pty.openpty()
+    try:
+        done = subprocess.run([sys.executable, "-m", "uvms_cosim", "compare", str(nn), str(pd),
+                               "--out", str(tmp_path / "t"), "--fmu-dir", str(fmu_dir),
+                               "--no-figures"], stdout=subprocess.DEVNULL, stderr=follower,
+                              timeout=300)
+        os.close(follower)
+        follower = -1
+        shown = b""
+        while True:
+            try:
+                data = os.read(leader, 65536)
+            except OSError:  # the terminal's other end is closed: all read
+                break
+            if not data:
+                break
+            shown += data
+    finally:
+        os.close(leader)
+        if follower >= 0:
+            os.close(follower)
+    assert done.returncode == 0
+    text = shown.decode()
+    for label in ("paper-nn", "paper-pd"):
+        assert f"\r{label} [##############################] t = " in text
+    assert "running paper-nn" not in text
 
 
 @pytest.mark.fmi

@@ -8,10 +8,12 @@ initialization), reported as one line on stderr, with nothing written.
 from __future__ import annotations
 
 import argparse
+import codecs
 import dataclasses
 import json
 import subprocess
 import sys
+import threading
 import time as _time
 from collections.abc import Sequence
 from pathlib import Path
@@ -83,11 +85,11 @@ def _curves(prepared: Prepared, result: RunResult) -> Curves:
 def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_process: bool,
                 algorithm: str | None, fmu_dir: Path, figures: bool = True,
                 progress: bool = True, stop: float | None = None,
-                step: float | None = None) -> int:
+                step: float | None = None, redraw: bool | None = None) -> int:
     """``uvms-cosim run``: one scenario into ``out`` (default results/<stem>)."""
     prepared = prepare(scenario, overrides, in_process, algorithm, fmu_dir, stop=stop,
                        step=step)
-    result = _execute(prepared, progress)
+    result = _execute(prepared, progress, redraw)
     out = Path(out) if out is not None else Path("results") / Path(scenario).stem
     metrics = run_metrics(prepared, result, overrides)
     staging = Staging(out)
@@ -103,9 +105,9 @@ def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_pr
     return EXIT_FAILED if result.partial else 0
 
 
-def _execute(prepared: Prepared, progress: bool) -> RunResult:
+def _execute(prepared: Prepared, progress: bool, redraw: bool | None = None) -> RunResult:
     try:
-        return execute(prepared, progress)
+        return execute(prepared, progress, redraw)
     except InitializationError as exc:
         raise ScenarioError(prepared.system.scenario.file, None, str(exc)) from None
 
@@ -127,34 +129,68 @@ def _child_command(scenario: str, out: Path, overrides: Sequence[str], in_proces
     return cmd
 
 
-def _run_children(commands: Sequence[list[str]], labels: Sequence[str], workers: int
-                  ) -> list[subprocess.CompletedProcess]:
-    """Run the commands, at most ``workers`` at a time; results in order."""
+class _Child:
+    """A child ``uvms-cosim run`` whose stderr is read as it comes (and shown if asked)."""
+
+    def __init__(self, cmd: list[str], show: bool) -> None:
+        # Bytes, not text: text mode would turn the progress line's "\r" into newlines.
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        self.t0 = _time.perf_counter()
+        self.chunks: list[str] = []
+        # A reader thread, so that a child that writes much never blocks on a full pipe.
+        self.reader = threading.Thread(target=self._read, args=(show,), daemon=True)
+        self.reader.start()
+
+    def _read(self, show: bool) -> None:
+        decoder = codecs.getincrementaldecoder("utf-8")(errors="replace")
+        while data := self.proc.stderr.read1(256):
+            chunk = decoder.decode(data)
+            self.chunks.append(chunk)
+            if show:
+                sys.stderr.write(chunk)
+                sys.stderr.flush()
+        self.chunks.append(decoder.decode(b"", final=True))
+
+    def result(self) -> subprocess.CompletedProcess:
+        self.reader.join()
+        return subprocess.CompletedProcess(self.proc.args, self.proc.returncode, None,
+                                           "".join(self.chunks))
+
+
+def _run_children(commands: Sequence[list[str]], labels: Sequence[str], workers: int,
+                  progress: bool) -> list[subprocess.CompletedProcess]:
+    """Run the commands, at most ``workers`` at a time; results in order.
+
+    With ``progress``, one run at a time on a terminal shows each child's own
+    progress line; otherwise a line when each run starts and ends.
+    """
+    redraw = progress and workers == 1 and sys.stderr.isatty()
     pending = list(enumerate(commands))
-    running: dict[int, tuple[subprocess.Popen, float]] = {}
+    running: dict[int, _Child] = {}
     done: dict[int, subprocess.CompletedProcess] = {}
     try:
         while pending or running:
             while pending and len(running) < workers:
                 k, cmd = pending.pop(0)
-                print(f"running {labels[k]}", file=sys.stderr)
-                running[k] = (subprocess.Popen(cmd, stdout=subprocess.PIPE,
-                                               stderr=subprocess.PIPE, text=True),
-                              _time.perf_counter())
-            for k, (proc, t0) in list(running.items()):
-                if proc.poll() is None:
+                if progress and not redraw:
+                    print(f"running {labels[k]}", file=sys.stderr)
+                if redraw:
+                    cmd = [c for c in cmd if c != "--quiet"] + ["--redraw-progress"]
+                running[k] = _Child(cmd, show=redraw)
+            for k, child in list(running.items()):
+                if child.proc.poll() is None:
                     continue
-                out, err = proc.communicate()
-                done[k] = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
-                print(f"finished {labels[k]} in {_time.perf_counter() - t0:.1f} s",
-                      file=sys.stderr)
+                done[k] = child.result()
+                if progress and not redraw:
+                    print(f"finished {labels[k]} in {_time.perf_counter() - child.t0:.1f} s",
+                          file=sys.stderr)
                 del running[k]
             if running:
                 _time.sleep(0.05)
     finally:
-        for proc, _ in running.values():
-            proc.kill()
-            proc.wait()
+        for child in running.values():
+            child.proc.kill()
+            child.proc.wait()
     return [done[k] for k in range(len(commands))]
 
 
@@ -185,7 +221,7 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
         commands = [_child_command(s, staging.path / label, overrides, in_process, algorithm,
                                    fmu_dir, stop, step) for s, label in zip(scenarios, labels)]
         workers = max(1, min(len(commands), workers or 1))
-        children = _run_children(commands, labels, workers)
+        children = _run_children(commands, labels, workers, progress)
         for label, child in zip(labels, children):
             if child.returncode not in (0, EXIT_FAILED):
                 lines = child.stderr.strip().splitlines()
@@ -297,6 +333,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", metavar="SCENARIO", help="scenario file (.toml)")
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="output folder (default: results/<scenario stem>)")
+    # compare's child runs draw their progress line through the parent's terminal.
+    p.add_argument("--redraw-progress", action="store_true", help=argparse.SUPPRESS)
     run_options(p)
 
     p = sub.add_parser("compare", help="run several scenarios and overlay them",
@@ -499,7 +537,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                       algorithm=args.algorithm, fmu_dir=args.fmu_dir,
                       figures=not args.no_figures, progress=not args.quiet,
                       stop=args.stop, step=args.step)
-        return run_command(args.scenario, args.out, **common)
+        return run_command(args.scenario, args.out, **common,
+                           redraw=True if args.redraw_progress else None)
     except (ScenarioError, CommandError) as exc:
         print(f"uvms-cosim: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -11,16 +11,19 @@ class Progress:
     """Simulated time, % and real-time factor on stderr.
 
     On a terminal one line is redrawn (at most 10 times a second); otherwise a line is
-    printed every ``period`` seconds of wall time, so logs stay short.
+    printed every ``period`` seconds of wall time, so logs stay short. ``redraw``
+    chooses between the two instead of the stream's ``isatty``.
     """
 
     def __init__(self, label: str, start: float, step: float, stream: TextIO | None = None,
-                 period: float = 10.0) -> None:
+                 period: float = 10.0, redraw: bool | None = None) -> None:
         self.label = label
         self.start = start
         self.step = step
         self.stream = stream if stream is not None else sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        # redraw=True: the stream ends on a terminal through a parent that forwards it.
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)()) if redraw is None \
+            else redraw
         self.period = period
         self.t0 = _time.perf_counter()
         self.last = self.t0

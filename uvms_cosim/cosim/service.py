@@ -74,11 +74,16 @@ def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process
     return Prepared(system, chosen, in_process)
 
 
-def execute(prepared: Prepared, progress: bool = True) -> RunResult:
-    """Run a prepared scenario through the master or in process."""
+def execute(prepared: Prepared, progress: bool = True, redraw: bool | None = None
+            ) -> RunResult:
+    """Run a prepared scenario through the master or in process.
+
+    ``progress`` draws a progress line on stderr (``redraw`` as in :class:`Progress`).
+    """
     system = prepared.system
     exp = system.experiment
-    bar = Progress(system.scenario.name, exp.start, exp.step) if progress else None
+    bar = Progress(system.scenario.name, exp.start, exp.step, redraw=redraw) if progress \
+        else None
     try:
         if prepared.in_process:
             from .in_process import run_in_process
