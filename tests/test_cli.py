@@ -157,6 +157,11 @@ def test_in_process_agrees_with_the_fmus(tmp_path, fmu_dir, name):
     assert {"joints.png", "ee_axes.png", "ee_3d.png", "voltages.png"} <= figures
     assert ("nn.png" in figures) == (name == "paper-nn")
     assert "| rms_e | rad |" in done.stdout
+    units = json.loads((out / "results.units.json").read_text(encoding="utf-8"))
+    assert list(units) == header
+    assert (units["time"], units["plant.q[1]"], units["ctrl.u_e[3]"], units["plant.w[2]"]) \
+        == ("s", "rad", "V", "N.m")
+    assert metrics["controller"] == ("NNController" if name == "paper-nn" else "PDController")
 
 
 @pytest.mark.fmi

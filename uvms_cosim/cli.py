@@ -20,7 +20,7 @@ from pathlib import Path
 
 from . import __version__
 from .cosim.master import InitializationError, RunResult
-from .cosim.output import Staging, read_csv, write_csv, write_json
+from .cosim.output import Staging, column_units, read_csv, write_csv, write_json
 from .cosim.scenario import ALGORITHMS, ScenarioError
 from .cosim.service import DEFAULT_FMU_DIR, Prepared, build_missing, execute, prepare
 from .studies.figures import Curves, write_figures
@@ -71,6 +71,7 @@ def _report_partial(name: str, result: RunResult) -> None:
 def _write_run(folder: Path, prepared: Prepared, result: RunResult, metrics: dict,
                figures: bool) -> None:
     write_csv(folder / "results.csv", result)
+    write_json(folder / "results.units.json", column_units(result, prepared.system))
     write_json(folder / "metrics.json", metrics)
     if figures and len(result.time):
         write_figures(folder, [_curves(prepared, result)])

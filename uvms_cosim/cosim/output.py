@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .master import RunResult
+from .scenario import System
 
 
 def write_csv(path: Path, result: RunResult) -> None:
@@ -19,6 +20,16 @@ def write_csv(path: Path, result: RunResult) -> None:
         result.time[:, None]
     header = ",".join(["time", *result.columns])
     np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.17g")
+
+
+def column_units(result: RunResult, system: System) -> dict[str, str]:
+    """results.units.json: the unit of each results.csv column ("" when it has none)."""
+    units = {"time": "s"}
+    for column in result.columns:
+        inst, _, var = column.partition(".")
+        variable = system.models[inst].variables.get(var)
+        units[column] = (variable.unit or "") if variable is not None else ""
+    return units
 
 
 def read_csv(path: Path) -> tuple[np.ndarray, list[str], np.ndarray]:
