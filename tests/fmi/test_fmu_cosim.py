@@ -235,24 +235,35 @@ def test_slave_runs_the_embedded_package_not_the_installed_one(unzipped):
 # ---------------------------------------------------------------- behaviour
 @pytest.mark.parametrize("name", NAMES)
 def test_fmu_reproduces_the_committed_reference(unzipped, name):
-    folder = FMUS_DIR / name
-    ref_names, ref_rows = reference.read_csv(folder / f"{name}_ref.csv")
-    assert ref_names == _outputs(name)
-    n = round(reference.STOP_TIME / reference.STEP_SIZE)
+    # Read as the cross-check importers read an FMU (see fmi/reference.py): the inputs
+    # of t_k set, the step from t_k done, the outputs read at t_(k+1).
+    in_names, table = reference.input_table(name)
+
+    def inputs(t: float) -> dict:
+        return dict(zip(in_names, reference.inputs_at(table, t))) if in_names else {}
+
     inst = Instance(name, unzipped[name])
-    inst.init()
-    rows = _run(inst, name, 0, n + 1)
+    inst.init(inputs(reference.START_TIME))
+    rows = [inst.get(_outputs(name))]
+    for k in range(reference.ROWS - 1):
+        t = reference.START_TIME + k * reference.STEP_SIZE
+        inst.set(inputs(t))
+        inst.step(t, reference.STEP_SIZE)
+        rows.append(inst.get(_outputs(name)))
     inst.free()
-    sampled = rows[::reference.OUTPUT_EVERY]
-    # 1e-9: the committed file may come from another machine, whose libm and SIMD
+    rows = np.array(rows)
+    ref_names, ref_rows = reference.read_csv(FMUS_DIR / name / f"{name}_ref.csv")
+    assert ref_names == _outputs(name)
+    # RelTol: the committed file may come from another machine, whose libm and SIMD
     # code can differ in the last bit; the core's own recomputation must match exactly.
-    np.testing.assert_allclose(sampled, ref_rows[:, 1:], rtol=reference.REL_TOL, atol=1e-9)
+    assert reference.deviation(np.column_stack([ref_rows[:, 0], rows]), ref_rows).max() <= (
+        reference.REL_TOL)
     _, fresh = reference.reference_result(name)
     if name == "JointTrajectory":
         # The FMU is at t_(k-1) + h where the reference evaluates k h: a few ulps of time.
-        np.testing.assert_allclose(sampled, fresh[:, 1:], rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(rows, fresh[:, 1:], rtol=1e-13, atol=1e-15)
     else:
-        np.testing.assert_array_equal(sampled, fresh[:, 1:])
+        np.testing.assert_array_equal(rows, fresh[:, 1:])
 
 
 @pytest.mark.parametrize("controller", ["NNController", "PDController"])

@@ -1,14 +1,19 @@
-"""The readme of each FMU folder, generated from the declaration table.
+"""The readmes of each FMU folder, generated from the declaration table.
 
-``python -m uvms_cosim.fmi.readme`` rewrites ``fmus/<Name>/readme.md`` for every FMU;
-a test checks that the committed readmes equal the generated ones.
+``python -m uvms_cosim.fmi.readme`` rewrites, for every FMU, ``fmus/<Name>/readme.md``
+(equations, variables, reference result) and ``fmus/<Name>/ReadMe.txt`` (the notes
+that go with the FMU in the FMI cross-check layout); a test checks that the committed
+files equal the generated ones.
 """
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Iterable
 from pathlib import Path
 
+from .. import __version__
+from . import reference
 from .declarations import COMPONENTS, Component
 
 EQUATIONS: dict[str, str] = {
@@ -67,6 +72,39 @@ def _start(v) -> str:
     return repr(v.start)
 
 
+def _procedure(name: str) -> list[str]:
+    """Paragraphs: how an importer runs the reference experiment, and what it then reads."""
+    component = COMPONENTS[name]
+    inputs = (f"sets the inputs of `{name}_in.csv`, interpolated linearly at t_k, and "
+              if component.names("input") else "")
+    steps = [
+        "A cross-check importer steps from StartTime with StepSize, t_k = StartTime + k StepSize "
+        f"(k = 0 ... {reference.ROWS - 1}): it reads the row at StartTime after "
+        "initialization" + (" (with the inputs of StartTime set)" if inputs else "")
+        + f"; at each t_k it {inputs}calls fmi2DoStep(t_k, StepSize), then reads the row "
+        "at t_(k+1). fmpy's simulate_fmu and its cross_check module import FMUs this way.",
+    ]
+    if name == "UvmsArm":
+        period = component.by_name()["w_period"].start
+        steps.append(
+            "The outputs depend on the state only. The disturbance `w` is held for "
+            f"`w_period` = {period!r} s, one step, so the reference has every "
+            "communication point: the importer's `w` jumps at every step, outside any "
+            "band interpolated between sparser rows.")
+    elif name == "JointTrajectory":
+        steps.append("No inputs: the outputs are functions of the communication point.")
+    else:
+        steps.append(
+            "Direct feedthrough: the row at t_(k+1) is computed from the state at "
+            "t_(k+1) and the inputs of t_k, which the FMU holds until the importer sets "
+            "new ones. A master that sets the inputs of t_(k+1) before reading (as a "
+            "closed loop does) reads the outputs for those inputs instead.")
+    steps.append(
+        f"Such an importer reproduces `{name}_ref.csv` to RelTol = {reference.REL_TOL!r}: "
+        "for every output y, max_k |y(t_k) - y_ref(t_k)| <= RelTol max_k |y_ref(t_k)|.")
+    return steps
+
+
 def readme_text(name: str) -> str:
     """The readme of FMU ``name``: description, equations and variable table (markdown)."""
     component: Component = COMPONENTS[name]
@@ -95,17 +133,58 @@ def readme_text(name: str) -> str:
         "",
         "## Reference result",
         "",
-        f"`{name}_ref.csv` (outputs), `{name}_ref.opt` (experiment)"
-        + (f" and `{name}_in.csv` (inputs)" if component.names("input") else "")
-        + " follow the FMI cross-check layout; `python -m uvms_cosim.fmi.reference`",
-        "computes them from the in-process core.",
-        "",
     ]
+    files = (f"`{name}_ref.csv` (outputs at every communication point), `{name}_ref.opt` "
+             "(experiment)"
+             + (f", `{name}_in.csv` (inputs)" if component.names("input") else "")
+             + " and `ReadMe.txt` (the notes for importers) follow the FMI cross-check "
+             "layout; `python -m uvms_cosim.fmi.reference` computes the results from the "
+             "in-process core, without FMI.")
+    for paragraph in (files, *_procedure(name)):
+        lines += textwrap.wrap(paragraph, 88, break_on_hyphens=False) + [""]
+    return "\n".join(lines)
+
+
+def cross_check_readme_text(name: str) -> str:
+    """``ReadMe.txt`` of FMU ``name`` in the FMI cross-check layout (plain text)."""
+    component: Component = COMPONENTS[name]
+
+    def paragraph(text: str, indent: str = "  ") -> list[str]:
+        return textwrap.wrap(text.replace("`", ""), 88, initial_indent=indent,
+                             subsequent_indent=indent, break_on_hyphens=False)
+
+    files = [
+        (f"{name}.fmu", "the FMU"),
+        (f"{name}_ref.opt", f"StartTime {reference.START_TIME!r} s, StopTime "
+         f"{reference.STOP_TIME!r} s, StepSize {reference.STEP_SIZE!r} s (the communication "
+         f"step), RelTol {reference.REL_TOL!r}"),
+    ]
+    if component.names("input"):
+        times = reference.INPUT_TIMES
+        files.append((f"{name}_in.csv", f"the inputs: {len(times)} rows from {times[0]!r} to "
+                      f"{times[-1]!r} s, interpolated linearly between them"))
+    files.append((f"{name}_ref.csv", f"the outputs at every communication point "
+                  f"({reference.ROWS} rows), computed by the in-process model of uvms-cosim "
+                  "(python -m uvms_cosim.fmi.reference), without FMI"))
+    width = max(len(f) for f, _ in files) + 2
+    lines = [f"{name}: FMI 2.0 co-simulation FMU for linux64, exported by uvms-cosim "
+             f"{__version__}", "", *paragraph(f"{component.description}.", ""), "", "Files"]
+    for file, what in files:
+        lines += textwrap.wrap(what, 88, initial_indent=f"  {file:<{width}}",
+                               subsequent_indent=" " * (width + 2), break_on_hyphens=False)
+    lines += ["", "How the reference is read"]
+    for k, text in enumerate(_procedure(name)):
+        lines += ([""] if k else []) + paragraph(text)
+    lines += ["", *paragraph(
+        f"The variables, their units and the equations are in fmus/{name}/readme.md of "
+        "the uvms-cosim repository; what a host needs to run the FMU is in its README "
+        "(Limitations).", ""), ""]
     return "\n".join(lines)
 
 
 def write_readmes(root: Path | None = None, names: Iterable[str] | None = None) -> list[Path]:
-    """Write ``<root>/<Name>/readme.md`` for ``names`` (default: every FMU).
+    """Write ``<root>/<Name>/readme.md`` and ``ReadMe.txt`` for ``names`` (default:
+    every FMU).
 
     Parameters
     ----------
@@ -120,9 +199,10 @@ def write_readmes(root: Path | None = None, names: Iterable[str] | None = None) 
 
     out = []
     for name, folder in fmu_folders(root, names):
-        path = folder / "readme.md"
-        path.write_text(readme_text(name), encoding="utf-8")
-        out.append(path)
+        for path, text in ((folder / "readme.md", readme_text(name)),
+                           (folder / "ReadMe.txt", cross_check_readme_text(name))):
+            path.write_text(text, encoding="utf-8")
+            out.append(path)
     return out
 
 

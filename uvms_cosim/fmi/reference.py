@@ -5,14 +5,22 @@
 - ``<Name>_in.csv``: the inputs (FMUs with inputs), a piecewise-linear table that
   is sampled by linear interpolation at each communication point and held over
   the step;
-- ``<Name>_ref.csv``: the outputs every ``OUTPUT_INTERVAL`` s;
-- ``<Name>_ref.opt``: StartTime, StopTime, StepSize (the communication step) and
-  RelTol.
+- ``<Name>_ref.csv``: the outputs at every communication point;
+- ``<Name>_ref.opt``: StartTime, StopTime, StepSize (the communication step), RelTol
+  and OutputIntervalLength.
 
-The results come from the core objects (``components.build``) stepped as the
-co-simulation master steps the FMUs: at t_k = StartTime + k StepSize the inputs are
-set, the outputs read, and every component advances to t_k + StepSize. The tests
-run the built FMUs through fmpy the same way and compare.
+The results come from the core objects (``components.build``), stepped the way the
+cross-check importers step an FMU (fmpy's ``simulate_fmu``, C hosts): the row at
+StartTime is read after initialization with the inputs of StartTime; the row at
+t_(k+1) is read after the inputs of t_k were set and the step from t_k was done. A
+controller's output at t_(k+1) is therefore computed from its state at t_(k+1) and
+the inputs of t_k, which it still holds.
+
+Every communication point is recorded because UvmsArm's disturbance w changes every
+``w_period`` (1 ms, the step): a coarser reference cannot follow it. The run has
+``ROWS`` points: the most a reference may have before the cross-check tools warn,
+and exactly the grid of ``ROWS`` points on which fmpy's ``validate_result`` builds
+its tolerance band, so that every point of the band is a reference sample.
 """
 
 from __future__ import annotations
@@ -27,12 +35,14 @@ from .components import build
 from .declarations import COMPONENTS
 
 START_TIME = 0.0
-STOP_TIME = 1.0
 STEP_SIZE = 1e-3
-OUTPUT_EVERY = 10
-"""Outputs are recorded every OUTPUT_EVERY communication steps (10 ms)."""
+ROWS = 1000
+"""Rows of a reference result (StartTime included)."""
+STOP_TIME = 0.999
+"""StartTime + (ROWS - 1) StepSize."""
 REL_TOL = 1e-9
-"""Tolerance of a comparison with the reference: float noise only, see tests."""
+"""Agreement of an importer's result with the reference (see :func:`deviation`):
+float noise only, with room for another machine's libm."""
 INPUT_TIMES = tuple(0.1 * k for k in range(11))
 
 
@@ -78,43 +88,71 @@ def inputs_at(rows: np.ndarray, t: float) -> list[float]:
 
 
 def reference_result(name: str) -> tuple[list[str], np.ndarray]:
-    """(output names, rows of [time, outputs...]) of FMU ``name`` from the core."""
+    """(output names, rows of [time, outputs...]) of FMU ``name`` from the core, read
+    as the cross-check importers read an FMU (see the module docstring)."""
     component = COMPONENTS[name]
     in_names, table = input_table(name)
     out_names = component.names("output")
     core = build(name)
-    n = round((STOP_TIME - START_TIME) / STEP_SIZE)
+    n = ROWS - 1
     if name == "UvmsArm":
         core.reset(START_TIME)
-    rows = []
-    for k in range(n + 1):
-        t = START_TIME + k * STEP_SIZE
-        u = dict(zip(in_names, inputs_at(table, t))) if in_names else {}
+    def outputs(t: float, u: dict[str, float]) -> list[float]:
         if name == "UvmsArm":
-            out = [*core.x, *core.end_effector(), *core.external_torque()]
-        elif name == "JointTrajectory":
+            return [*core.x, *core.end_effector(), *core.external_torque()]
+        if name == "JointTrajectory":
             q_d, dq_d, ddq_d = core.evaluate(t)
-            out = [*q_d, *dq_d, *ddq_d, *core.end_effector(q_d)]
-        else:
-            args = [[u[x] for x in _vec(s)] if f"{s}[1]" in u else [0.0, 0.0, 0.0]
-                    for s in ("q", "dq", "i", "q_d", "dq_d", "ddq_d")]
-            out = list(core.output(*args))
-            if name == "NNController":
-                out += [*core.xi, *core.eta, core.V1_value, core.W1_norm, core.W2_norm]
-        if k % OUTPUT_EVERY == 0:
-            rows.append([t, *out])
-        if k == n:
-            break
+            return [*q_d, *dq_d, *ddq_d, *core.end_effector(q_d)]
+        args = [[u[x] for x in _vec(s)] if f"{s}[1]" in u else [0.0, 0.0, 0.0]
+                for s in ("q", "dq", "i", "q_d", "dq_d", "ddq_d")]
+        out = list(core.output(*args))
+        if name == "NNController":
+            out += [*core.xi, *core.eta, core.V1_value, core.W1_norm, core.W2_norm]
+        return out
+
+    def inputs(t: float) -> dict[str, float]:
+        return dict(zip(in_names, inputs_at(table, t))) if in_names else {}
+
+    rows = [[START_TIME, *outputs(START_TIME, inputs(START_TIME))]]
+    for k in range(n):
+        t = START_TIME + k * STEP_SIZE
+        u = inputs(t)
         if name == "UvmsArm":
             core.step(t, STEP_SIZE, [u[x] for x in _vec("u_e")])
         elif name != "JointTrajectory":
+            outputs(t, u)  # sets the errors of t_k, which the step holds
             core.step(STEP_SIZE)
+        t_next = START_TIME + (k + 1) * STEP_SIZE
+        rows.append([t_next, *outputs(t_next, u)])
     return out_names, np.array(rows)
 
 
+def deviation(rows: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """How far a result is from a reference, per output column.
+
+    For each column after time: max_k |y(t_k) - y_ref(t_k)| / max_k |y_ref(t_k)|
+    (0 for a reference column of zeros that the result matches, inf if it does not).
+    ``rows`` and ``reference`` hold the same times, one row per communication point.
+    """
+    rows, reference = np.asarray(rows, dtype=float), np.asarray(reference, dtype=float)
+    if rows.shape != reference.shape:
+        raise ValueError(f"result has shape {rows.shape}, reference {reference.shape}")
+    worst = np.max(np.abs(rows[:, 1:] - reference[:, 1:]), axis=0)
+    scale = np.max(np.abs(reference[:, 1:]), axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(worst == 0.0, 0.0, worst / scale)
+
+
+def cross_check_files(name: str) -> list[str]:
+    """The files besides ``<name>.fmu`` that the cross-check layout holds for FMU ``name``."""
+    inputs = [f"{name}_in.csv"] if COMPONENTS[name].names("input") else []
+    return [f"{name}_ref.csv", f"{name}_ref.opt", *inputs, "ReadMe.txt"]
+
+
 def write_csv(path: Path, names: list[str], rows: np.ndarray) -> None:
-    """A cross-check CSV: header ``time,<names>``, values with 17 significant digits."""
-    lines = [",".join(["time", *names])]
+    """A cross-check CSV: quoted header ``"time","<name>",...``, then values with 17
+    significant digits."""
+    lines = [",".join(f'"{n}"' for n in ["time", *names])]
     lines += [",".join(repr(float(v)) for v in row) for row in rows]
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
@@ -122,7 +160,7 @@ def write_csv(path: Path, names: list[str], rows: np.ndarray) -> None:
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
     """(names after time, rows) of a CSV written by :func:`write_csv`."""
     lines = Path(path).read_text(encoding="utf-8").splitlines()
-    names = lines[0].split(",")
+    names = [n.strip('"') for n in lines[0].split(",")]
     if names[0] != "time":
         raise ValueError(f"{path}: first column must be 'time', got '{names[0]}'")
     rows = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
@@ -154,7 +192,8 @@ def write_references(root: Path | None = None, names: Iterable[str] | None = Non
         write_csv(folder / f"{name}_ref.csv", out_names, rows)
         opt = folder / f"{name}_ref.opt"
         opt.write_text(f"StartTime, {START_TIME!r}\nStopTime, {STOP_TIME!r}\n"
-                       f"StepSize, {STEP_SIZE!r}\nRelTol, {REL_TOL!r}\n", encoding="utf-8")
+                       f"StepSize, {STEP_SIZE!r}\nRelTol, {REL_TOL!r}\n"
+                       f"OutputIntervalLength, {STEP_SIZE!r}\n", encoding="utf-8")
         written += [folder / f"{name}_ref.csv", opt]
     return written
 
