@@ -109,6 +109,8 @@ static table_t read_table(const char *path, int header_only)
         fail(2, "%s: the first column must be 'time'", path);
     size_t capacity = 0;
     while (!header_only && fgets(line, sizeof line, file)) {
+        if (strspn(line, " \t\r\n") == strlen(line))
+            continue; /* a blank line, such as a final one */
         if (t.n_rows == capacity) {
             capacity = capacity ? 2 * capacity : 1024;
             t.values = realloc(t.values, capacity * t.n_columns * sizeof(double));
@@ -139,14 +141,19 @@ static double interpolate(const table_t *t, int c, double x)
 {
     const int w = t->n_columns;
     const double *v = t->values;
-    if (x <= v[0])
+    if (x < v[0])
         return v[c];
-    for (size_t r = 1; r < t->n_rows; r++) {
-        const double t0 = v[(r - 1) * w], t1 = v[r * w];
-        if (x <= t1) {
-            if (t1 == t0)
-                return v[r * w + c];
-            const double a = (x - t0) / (t1 - t0);
+    for (size_t r = 0; r < t->n_rows; r++) {
+        const double t1 = v[r * w];
+        if (x == t1) {
+            /* A breakpoint: its value, not a rounded blend; at a repeated time (a jump)
+             * the value after the jump, as fmpy applies it. */
+            while (r + 1 < t->n_rows && v[(r + 1) * w] == x)
+                r++;
+            return v[r * w + c];
+        }
+        if (x < t1) { /* r >= 1 here, and t0 < x < t1 */
+            const double t0 = v[(r - 1) * w], a = (x - t0) / (t1 - t0);
             return v[(r - 1) * w + c] + a * (v[r * w + c] - v[(r - 1) * w + c]);
         }
     }
