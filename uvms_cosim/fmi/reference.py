@@ -97,6 +97,7 @@ def reference_result(name: str) -> tuple[list[str], np.ndarray]:
     n = ROWS - 1
     if name == "UvmsArm":
         core.reset(START_TIME)
+
     def outputs(t: float, u: dict[str, float]) -> list[float]:
         if name == "UvmsArm":
             return [*core.x, *core.end_effector(), *core.external_torque()]
