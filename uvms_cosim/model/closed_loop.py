@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .controllers import Controller, NNController
+from .divergence import DivergenceError
 from .plant import UvmsPlant
 from .trajectory import SinusoidalTrajectory
 
@@ -46,6 +47,28 @@ class ClosedLoopResult:
 
     time: np.ndarray
     signals: dict[str, np.ndarray]
+    failure: Failure | None = None
+
+
+@dataclass(frozen=True)
+class Failure:
+    """Where a run stopped because a component diverged.
+
+    Attributes
+    ----------
+    time : t_k, s: the rows up to t_k are recorded when ``call`` is "step", those
+        before t_k when it is "output".
+    component : "plant" or "controller".
+    call : "output" (u_e at t_k) or "step" (from t_k to t_k + h).
+    steps : communication steps completed.
+    message : what stopped being finite (:class:`DivergenceError`'s text).
+    """
+
+    time: float
+    component: str
+    call: str
+    steps: int
+    message: str
 
 
 def step_count(start: float, stop: float, step: float) -> int:
@@ -74,7 +97,9 @@ def simulate(
     """Run the closed loop from start to stop at the communication step ``step`` (s).
 
     The plant and controller are reset to their initial state at ``start``.
-    ``progress(k, n)`` is called every 100 steps when given.
+    ``progress(k, n)`` is called every 100 steps when given. When a component
+    diverges (:class:`DivergenceError`), the run stops there and the result holds the
+    rows recorded so far and the :class:`Failure`.
     """
     n = step_count(start, stop, step)
     plant.reset(start)
@@ -82,32 +107,40 @@ def simulate(
     is_nn = isinstance(controller, NNController)
     rows = []
     append = rows.append
-    for k in range(n + 1):
-        t = start + k * step
-        x = plant.x
-        q, dq, i = x[0:3], x[3:6], x[6:9]
-        q_d, dq_d, ddq_d = trajectory.evaluate(t)
-        u = controller.output(q, dq, i, q_d, dq_d, ddq_d)
-        if is_nn:
-            extra = (*controller.xi, *controller.eta, controller.V1_value,
-                     controller.W1_norm, controller.W2_norm)
-        else:
-            extra = ()
-        append((t, *x, *plant.end_effector(), *plant.external_torque(),
-                *q_d, *dq_d, *ddq_d, *trajectory.end_effector(q_d), *u, *extra))
-        if k == n:
-            break
-        plant.step(t, step, u)
-        controller.step(step)
-        if progress is not None and k % 100 == 0:
-            progress(k, n)
-    data = np.array(rows)
+    failure = None
+    t, k, component, call = start, 0, "controller", "output"
+    try:
+        for k in range(n + 1):
+            t = start + k * step
+            x = plant.x
+            q, dq, i = x[0:3], x[3:6], x[6:9]
+            q_d, dq_d, ddq_d = trajectory.evaluate(t)
+            component, call = "controller", "output"
+            u = controller.output(q, dq, i, q_d, dq_d, ddq_d)
+            if is_nn:
+                extra = (*controller.xi, *controller.eta, controller.V1_value,
+                         controller.W1_norm, controller.W2_norm)
+            else:
+                extra = ()
+            append((t, *x, *plant.end_effector(), *plant.external_torque(),
+                    *q_d, *dq_d, *ddq_d, *trajectory.end_effector(q_d), *u, *extra))
+            if k == n:
+                break
+            component, call = "plant", "step"
+            plant.step(t, step, u)
+            component = "controller"
+            controller.step(step)
+            if progress is not None and k % 100 == 0:
+                progress(k, n)
+    except DivergenceError as exc:
+        failure = Failure(t, component, call, k, str(exc))
     names = (
         [f"plant.{v}" for v in PLANT_OUTPUTS]
         + [f"trajectory.{v}" for v in TRAJECTORY_OUTPUTS]
         + [f"controller.{v}" for v in (NN_OUTPUTS if is_nn else PD_OUTPUTS)]
     )
+    data = np.array(rows).reshape(len(rows), len(names) + 1)
     signals = {name: data[:, j + 1] for j, name in enumerate(names)}
-    if progress is not None:
+    if progress is not None and failure is None:
         progress(n, n)
-    return ClosedLoopResult(time=data[:, 0], signals=signals)
+    return ClosedLoopResult(time=data[:, 0], signals=signals, failure=failure)

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .arm import ArmModel
+from .divergence import DivergenceError, all_finite
 from .parameters import NNParameters, PDParameters
 
 Vec = Sequence[float]
@@ -60,6 +61,8 @@ class PDController(Controller):
     def output(self, q, dq, i, q_d, dq_d, ddq_d) -> list[float]:
         lam1, lam2 = self.params.lambda1, self.params.lambda2
         u = [lam1 * (dq_d[k] - dq[k]) + lam2 * (q_d[k] - q[k]) for k in range(3)]
+        if not all_finite(u):
+            raise _not_finite("the PD controller's output u_e is", u)
         return _limit(u, self.params.u_max)
 
 
@@ -93,7 +96,10 @@ class NNController(Controller):
     M, C, D, g, L, R, K, Km are the controller's nominal model, ``params.arm`` and
     ``params.motor``. Over a step the errors are held, so eqs. 16-17 are linear ODEs
     with constant coefficients, dW = a - c W, and are integrated exactly:
-    W(t + h) = W e^{-c h} + a (1 - e^{-c h}) / c.
+    W(t + h) = W e^{-c h} + a (1 - e^{-c h}) / c, for any h > 0 (e^{-c h} may
+    underflow to 0 at a long step or a large error: then W(t + h) = a / c).
+
+    Errors, outputs or weights that stop being finite raise :class:`DivergenceError`.
     """
 
     def __init__(self, params: NNParameters | None = None) -> None:
@@ -143,8 +149,18 @@ class NNController(Controller):
         self.V1_value = 0.0
 
     def output(self, q, dq, i, q_d, dq_d, ddq_d) -> list[float]:
+        try:
+            u = self._output(q, dq, i, q_d, dq_d, ddq_d)
+        except OverflowError as exc:  # float ** beyond the float range
+            raise DivergenceError(f"the NN controller's errors are beyond the float range "
+                                  f"({exc}): the closed loop diverged") from exc
+        if not all_finite((*u, self.V1_value)):
+            raise _not_finite("the NN controller's output u_e is", u)
+        return _limit(u, self._consts[-1])
+
+    def _output(self, q, dq, i, q_d, dq_d, ddq_d) -> list[float]:
         (alpha, a1, km1, km2, km3, r1, r2, r3, k1, k2, k3, l1, l2, l3,
-         a2l1, a2l2, a2l3, u_max) = self._consts
+         a2l1, a2l2, a2l3, _u_max) = self._consts
         q1, q2, q3 = q
         dq1, dq2, dq3 = dq
         i1, i2, i3 = i
@@ -187,18 +203,34 @@ class NNController(Controller):
             + xi_m_xi
             + l1 * eta1**2 + l2 * eta2**2 + l3 * eta3**2
         )
-        return _limit(u, u_max)
+        return u
 
     def step(self, h: float) -> None:
         p = self.params
         xi1, xi2, xi3 = self.xi
         eta1, eta2, eta3 = self.eta
-        xi_norm = math.sqrt(xi1**2 + xi2**2 + xi3**2)
-        zeta_norm = math.sqrt(xi_norm**2 + eta1**2 + eta2**2 + eta3**2)
+        try:
+            xi_norm = math.sqrt(xi1**2 + xi2**2 + xi3**2)
+            zeta_norm = math.sqrt(xi_norm**2 + eta1**2 + eta2**2 + eta3**2)
+        except OverflowError as exc:
+            raise DivergenceError(f"the NN controller's errors are beyond the float range "
+                                  f"({exc}): the closed loop diverged") from exc
+        if not math.isfinite(zeta_norm):  # nan, or a sum beyond the float range
+            raise _not_finite("the NN controller's held errors xi, eta are",
+                              [*self.xi, *self.eta])
+        # Finite from here on: decay is in [0, 1], gain <= min(h, 1 / c), so that
+        # k1 gain |xi| / s <= k1 / (k2 s) with s >= _FOLD_BELOW.
         decay1, gain1 = _exact_decay(p.k2 * xi_norm, h)
         decay2, gain2 = _exact_decay(p.k2 * zeta_norm, h)
-        s1 = self._scale1 = self._scale1 * decay1
-        s2 = self._scale2 = self._scale2 * decay2
+        s1 = self._scale1 * decay1
+        if s1 < _FOLD_BELOW:  # too small to divide by (0 once e^{-c h} underflows)
+            self._U1 *= s1
+            s1 = 1.0
+        s2 = self._scale2 * decay2
+        if s2 < _FOLD_BELOW:
+            self._U2 *= s2
+            s2 = 1.0
+        self._scale1, self._scale2 = s1, s2
         c1, c2 = p.k1 * gain1 / s1, p.k1 * gain2 / s2
         self._A_flat[:] = (c1 * xi1, c1 * xi2, c1 * xi3, c2 * eta1, c2 * eta2, c2 * eta3)
         # U += phi @ A, without temporaries.
@@ -264,6 +296,15 @@ class NNController(Controller):
         self._phi1[:] = values[k + 6 : k + 6 + n]
         self._phi2[:] = values[k + 6 + n : k + 6 + 2 * n]
         self.V1_value = float(values[-1])
+
+
+def _not_finite(subject: str, values: Sequence[float]) -> DivergenceError:
+    shown = ", ".join(f"{v:.6g}" for v in values)
+    return DivergenceError(f"{subject} not finite ({shown}): the closed loop diverged")
+
+
+_FOLD_BELOW = 1e-200
+"""A scale below this is folded into U before the step's update divides by it."""
 
 
 def _exact_decay(c: float, h: float) -> tuple[float, float]:

@@ -16,7 +16,11 @@ import math
 
 from .arm import ArmModel, end_effector_position
 from .disturbance import Disturbances
+from .divergence import DivergenceError, all_finite, first_non_finite
 from .parameters import PlantParameters
+
+STATE_NAMES = tuple(f"{v}[{k}]" for v in ("q", "dq", "i") for k in (1, 2, 3))
+"""Names of the entries of the plant state x."""
 
 
 class UvmsPlant:
@@ -143,7 +147,14 @@ class UvmsPlant:
         ]
 
     def step(self, t: float, h: float, u_e) -> None:
-        """Advance from t to t + h (s) with the voltages u_e (V, 3) held constant."""
+        """Advance from t to t + h (s) with the voltages u_e (V, 3) held constant.
+
+        Raises
+        ------
+        DivergenceError
+            If the state stops being finite (the closed loop diverged); the plant
+            then keeps its state at t.
+        """
         if not h > 0.0:
             raise ValueError(f"step size must be > 0, got {h}")
         u = (float(u_e[0]), float(u_e[1]), float(u_e[2]))
@@ -155,15 +166,23 @@ class UvmsPlant:
         max_step = self.params.max_step
         pulse = dist.pulse_vector
         rk4 = self._rk4
-        for j in range(len(edges) - 1):
-            ta, tb = edges[j], edges[j + 1]
-            mid = 0.5 * (ta + tb)
-            w1 = dist.interaction_at(mid)
-            force = pulse if dist.pulse_active(mid) else None
-            n = max(1, math.ceil((tb - ta) / max_step - 1e-9))
-            hs = (tb - ta) / n
-            for _ in range(n):
-                x = rk4(x, hs, u, w1, force)
+        try:
+            for j in range(len(edges) - 1):
+                ta, tb = edges[j], edges[j + 1]
+                mid = 0.5 * (ta + tb)
+                w1 = dist.interaction_at(mid)
+                force = pulse if dist.pulse_active(mid) else None
+                n = max(1, math.ceil((tb - ta) / max_step - 1e-9))
+                hs = (tb - ta) / n
+                for _ in range(n):
+                    x = rk4(x, hs, u, w1, force)
+        except (ValueError, OverflowError) as exc:  # math.cos(inf), or a float overflow
+            raise DivergenceError(f"the arm's state stopped being finite during the step "
+                                  f"({exc}): the closed loop diverged") from exc
+        if not all_finite(x):
+            raise DivergenceError(f"the arm's state is not finite after the step "
+                                  f"({first_non_finite(STATE_NAMES, x)}): the closed loop "
+                                  "diverged")
         self.x = x
         self.time = t_end
 
