@@ -243,22 +243,60 @@ def test_toy_fmu_rejecting_a_parameter_reports_its_own_message(tmp_path, toy_fmu
                                "got -1.0 (fmi2ExitInitializationMode returned fatal)")
 
 
+def _spy_on_ending_calls(monkeypatch) -> list[tuple[str, str]]:
+    """(instance, function) of every fmi2Terminate and fmi2FreeInstance the master makes."""
+    from fmpy.fmi2 import FMU2Slave
+
+    calls: list[tuple[str, str]] = []
+    for name in ("terminate", "freeInstance"):
+        original = getattr(FMU2Slave, name)
+
+        def spy(self, *args, _name=name, _original=original, **kwargs):
+            calls.append((self.instanceName, _name))
+            return _original(self, *args, **kwargs)
+
+        monkeypatch.setattr(FMU2Slave, name, spy)
+    return calls
+
+
 @pytest.mark.fmi
 def test_an_instance_that_returned_fatal_is_not_called_again(tmp_path, toy_fmu, monkeypatch):
     # FMI 2.0: after fmi2Fatal no function of the instance may be called, not even
     # fmi2FreeInstance; pythonfmu has then already released the slave's objects.
-    from uvms_cosim.cosim import master
     from uvms_cosim.cosim.master import InitializationError
 
-    freed = []
-    original = master._Instance.free
-
-    def free(self, terminate):
-        freed.append(self.name)
-        original(self, terminate)
-
-    monkeypatch.setattr(master._Instance, "free", free)
+    calls = _spy_on_ending_calls(monkeypatch)
     system = _system(_scenario(tmp_path, toy_fmu), ["b.tau=-1"])
     with pytest.raises(InitializationError, match="returned fatal"):
         run(system)
-    assert freed == ["a"]
+    assert calls == [("a", "terminate"), ("a", "freeInstance")]
+
+
+@pytest.mark.fmi
+def test_a_python_exception_in_a_third_party_fmu_is_reported_with_its_text(
+        tmp_path, toy_fmu, monkeypatch):
+    # A bare pythonfmu FMU: its binary reports the exception's text only, as fmi2Fatal.
+    calls = _spy_on_ending_calls(monkeypatch)
+    result = run(_system(_scenario(tmp_path, toy_fmu, a=", raise_at = 4")))
+    assert result.steps == 3
+    assert result.partial["reason"] == (
+        "a (FirstOrder): doStep failed at t = 0.3 s: the Python model raised "
+        "RuntimeError('step 4 raises on purpose') in doStep (fmi2DoStep returned fatal)")
+    assert calls == [("b", "terminate"), ("b", "freeInstance")]  # a: nothing after fatal
+
+
+def test_fmu_messages_prefers_the_fmus_own_words_to_the_wrappers_echo():
+    from uvms_cosim.cosim.master import LogMessage, fmu_messages
+
+    def log(*texts: str) -> list[LogMessage]:
+        return [LogMessage("x", "Error", "logStatusError", t) for t in texts]
+
+    own = "x: fmi2DoStep at t = 1 s: ValueError: bad (uvms_cosim/model/plant.py, line 3)"
+    python = "Fatal py exception encountered: [doStep] PyObject_CallMethod\n'bad'"
+    guard = ("fmi2DoStep failed in the Python model (see the messages before this one); the "
+             "instance can now only be reset or freed")
+    assert fmu_messages(log(own, python, guard), "x") == own[3:]
+    assert fmu_messages(log(python, guard), "x") == "the Python model raised 'bad' in doStep"
+    assert fmu_messages(log(guard), "x") == guard
+    assert fmu_messages([LogMessage("x", "Warning", "", "careful"),
+                         LogMessage("y", "Error", "", "not mine")], "x") == "careful"

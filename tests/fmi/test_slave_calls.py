@@ -7,10 +7,15 @@ the full check and the lazy output refresh would.
 
 from __future__ import annotations
 
+import inspect
+
 import pytest
+from pythonfmu.enums import Fmi2Status
 
 from uvms_cosim.fmi.components import build
 from uvms_cosim.fmi.slave_base import NNControllerSlave, PDControllerSlave, PlantSlave
+from uvms_cosim.model.controllers import NNController
+from uvms_cosim.model.divergence import DivergenceError
 
 SIGNALS = ("q", "dq", "i", "q_d", "dq_d", "ddq_d")
 
@@ -87,3 +92,51 @@ def test_values_set_as_integers_are_stored_as_floats():
     u = _vrs(slave, _vector("u_e"))
     slave.set_real(u, [1, 2, 3])
     assert [type(v) for v in slave.get_real(u)] == [float, float, float]
+
+
+# --------------------------------------------------------------------------- failures
+def _source_line(function, text: str) -> int:
+    """The line number of the first line of ``function`` that contains ``text``."""
+    lines, first = inspect.getsourcelines(function)
+    return first + next(k for k, line in enumerate(lines) if text in line)
+
+
+def _logged(slave) -> list[tuple[Fmi2Status, str]]:
+    return [(m.status, m.msg) for m in slave.log_queue]
+
+
+def test_a_python_exception_in_do_step_is_logged_with_its_type_text_file_and_line():
+    slave = _started(NNControllerSlave, "nn")
+    slave.do_step(0.0, 1e-3)
+    slave._core.params = None  # a defect inside the controller's step, as a bug would be
+    with pytest.raises(AttributeError):
+        slave.do_step(1e-3, 1e-3)
+    line = _source_line(NNController.step, "_exact_decay(p.k2 * xi_norm, h)")
+    assert _logged(slave)[-1] == (
+        Fmi2Status.error,
+        "nn: fmi2DoStep at t = 0.001 s: AttributeError: 'NoneType' object has no attribute "
+        f"'k2' (uvms_cosim/model/controllers.py, line {line})")
+
+
+def test_a_diverged_plant_step_is_logged_with_the_cause_and_the_time():
+    slave = _started(PlantSlave, "arm")
+    slave.set_real(_vrs(slave, _vector("u_e")), [1e12, -1e12, 1e12])
+    before = slave.get_real(_vrs(slave, _vector("q")))
+    with pytest.raises(DivergenceError):
+        slave.do_step(0.0, 0.5)
+    status, message = _logged(slave)[-1]
+    assert status == Fmi2Status.error
+    assert message.startswith("arm: fmi2DoStep at t = 0 s: the arm's state ")
+    assert message.endswith(": the closed loop diverged")
+    assert slave.get_real(_vrs(slave, _vector("q"))) == before  # the state at t is kept
+
+
+def test_an_output_that_is_not_finite_is_logged_for_the_get_that_computes_it():
+    slave = _started(PDControllerSlave, "pd")
+    slave.set_real(_vrs(slave, _vector("q_d")), [1e307, 0.0, 0.0])
+    with pytest.raises(DivergenceError):
+        slave.get_real(_vrs(slave, _vector("u_e")))
+    assert _logged(slave)[-1] == (
+        Fmi2Status.error,
+        "pd: fmi2GetReal at t = 0 s: the PD controller's output u_e is not finite (inf, 0, 0): "
+        "the closed loop diverged")

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..fmi.components import build
 from ..model.closed_loop import simulate
-from .master import InitializationError, RunResult
+from .master import InitializationError, LogMessage, RunResult
 from .scenario import ModelInfo, Scenario, ScenarioError, System, builtin_model_info
 
 CONTROLLERS = ("NNController", "PDController")
@@ -111,6 +111,9 @@ def run_in_process(system: System, progress: Callable[[int, int], None] | None =
         If the scenario is not the standard closed loop (see :func:`check`).
     InitializationError
         If a component rejects its parameters (the message is the component's).
+
+    A component that diverges ends the run as the master ends a run whose FMU
+    fails: the rows so far, and ``partial`` naming the instance, time and cause.
     """
     roles = check(system, algorithm)
     objects = {}
@@ -132,4 +135,15 @@ def run_in_process(system: System, progress: Callable[[int, int], None] | None =
     data = np.empty((len(result.time), len(system.record)))
     for j, (inst, var) in enumerate(system.record):
         data[:, j] = result.signals[f"{instance_of[inst]}.{var}"]
-    return RunResult(result.time, system.columns(), data, exp.steps, wall, None, [])
+    failure = result.failure
+    if failure is None:
+        return RunResult(result.time, system.columns(), data, exp.steps, wall, None, [])
+    # Reported as the FMU path reports the same failure: the instance, the call that
+    # failed (doStep, or the outputs an FMU computes when they are read), the time.
+    inst = roles[failure.component]
+    call = "doStep" if failure.call == "step" else "computing the outputs"
+    message = f"{call} at t = {failure.time:.6g} s: {failure.message}"
+    partial = {"time": failure.time, "instance": inst,
+               "reason": f"{inst} ({system.models[inst].model_name}): {message}"}
+    log = [LogMessage(inst, "Error", "logStatusError", message)]
+    return RunResult(result.time, system.columns(), data, failure.steps, wall, partial, log)

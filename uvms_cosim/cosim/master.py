@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import re
 import shutil
 import tempfile
 import time as _time
@@ -60,8 +61,13 @@ from .scenario import Connection, ModelInfo, System
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
-# pythonfmu follows the slave's own error message with this generic line.
+# pythonfmu reports a Python exception with this line: the exception's text only,
+# after whatever the slave logged itself.
 _GENERIC_PREFIX = "Fatal py exception encountered"
+_GENERIC = re.compile(r"Fatal py exception encountered: \[(\w+)\][^\n]*\n?(.*)", re.DOTALL)
+# A wrapper layer's note that points back at the messages before it.
+_POINTER = "see the messages before this one"
+_ERROR, _FATAL = 3, 4
 
 
 class AlgebraicLoopError(ValueError):
@@ -259,6 +265,9 @@ class _Instance:
         self.name = name
         self.model = model
         self.instantiated = False
+        self.status = 0
+        """The worst status a call returned: after fmi2Error only fmi2FreeInstance is
+        made, after fmi2Fatal no call at all."""
         self.callbacks = host_callbacks()
         self.fmu = FMU2Slave(guid=model.guid, unzipDirectory=unzip_dir,
                              modelIdentifier=model.identifier, instanceName=name)
@@ -288,15 +297,22 @@ class _Instance:
         return {"Real": self.fmu.fmi2SetReal, "Integer": self.fmu.fmi2SetInteger,
                 "Boolean": self.fmu.fmi2SetBoolean}[kind]
 
-    def free(self, terminate: bool) -> None:
-        if not self.instantiated:
+    def free(self) -> None:
+        """Terminate and free the instance, as far as FMI 2.0 allows in its state.
+
+        After fmi2Error the instance may only be reset or freed; after fmi2Fatal it
+        may not be called at all (pythonfmu, for one, has then already released the
+        instance's Python objects, and freeing it again corrupts the host's heap), so
+        it is left allocated.
+        """
+        if not self.instantiated or self.status >= _FATAL:
             return
         self.instantiated = False
-        try:
-            if terminate:
+        if self.status < _ERROR:
+            try:
                 self.fmu.terminate()
-        except Exception:  # the run's outcome is already decided; free regardless
-            pass
+            except Exception:  # the run's outcome is already decided; free regardless
+                pass
         try:
             self.fmu.freeInstance()
         except Exception:
@@ -304,19 +320,42 @@ class _Instance:
 
 
 def fmu_messages(log: Iterable[LogMessage], instance: str) -> str:
-    """The first error an instance logged (else its first warning), for a report.
+    """The cause of an instance's failure, from what it logged, for a one-line report.
 
-    The first error is the cause; what follows is the echo of wrappers (pythonfmu's
-    generic "Fatal py exception" line, a guard layer's note). The instance name that
-    a slave may put in front of its message is dropped.
+    The first error the FMU itself logged is the cause; after it come the echoes of
+    wrappers: pythonfmu's "Fatal py exception" line, which holds only the text of a
+    Python exception, and a guard layer's note that refers back to the messages
+    before it. Those are used, in that order, only when the FMU said nothing else;
+    then the first warning. The instance name that a slave may put in front of its
+    message is dropped.
     """
     mine = [m for m in log if m.instance == instance and m.status not in ("OK", "Pending")]
-    for statuses in (("Error", "Fatal", "Discard"), ("Warning",)):
-        for m in mine:
-            text = m.message.strip()
-            if m.status in statuses and not text.startswith(_GENERIC_PREFIX):
-                return text[len(instance) + 2:] if text.startswith(f"{instance}: ") else text
-    return ""
+    errors = [m.message.strip() for m in mine if m.status in ("Error", "Fatal", "Discard")]
+    own = [t for t in errors if not t.startswith(_GENERIC_PREFIX) and _POINTER not in t]
+    python = [_GENERIC.match(t) for t in errors if t.startswith(_GENERIC_PREFIX)]
+    if own:
+        text = own[0]
+    elif python and python[0]:
+        call, said = python[0].group(1), " ".join(python[0].group(2).split())
+        text = f"the Python model raised {said or 'an exception'} in {call}"
+    elif errors:
+        text = errors[0]
+    else:
+        text = next((m.message.strip() for m in mine if m.status == "Warning"), "")
+    return text[len(instance) + 2:] if text.startswith(f"{instance}: ") else text
+
+
+def format_log(log: Iterable[LogMessage]) -> str:
+    """The FMUs' messages as text, one per line: instance, status, category, message.
+
+    A message of several lines continues on lines indented by two spaces.
+    """
+    lines = []
+    for m in log:
+        first, *rest = m.message.rstrip("\n").split("\n") or [""]
+        lines.append(f"{m.instance} [{m.status}] {m.category}: {first}")
+        lines += [f"  {line}" for line in rest]
+    return "\n".join(lines) + "\n" if lines else ""
 
 
 def _failure(instances: Mapping[str, _Instance], instance: str, exc: BaseException,
@@ -324,11 +363,22 @@ def _failure(instances: Mapping[str, _Instance], instance: str, exc: BaseExcepti
     model = instances[instance].model.model_name if instance in instances else "?"
     said = fmu_messages(log, instance)
     status = getattr(exc, "status", None)
-    if getattr(exc, "function", None) and status is not None and 0 <= status < len(_STATUS):
-        detail = f"{exc.function} returned {_STATUS[status].lower()}"
+    function = getattr(exc, "function", None)
+    if function and status is not None and 0 <= status < len(_STATUS):
+        detail = f"{function} returned {_STATUS[status].lower()}"
     else:
         detail = str(exc) or type(exc).__name__
+    if said and function and said.startswith(f"{function} "):
+        return f"{instance} ({model}): {said} ({detail})"  # the FMU named call and time
     return f"{instance} ({model}): {what}: " + (f"{said} ({detail})" if said else detail)
+
+
+def _note_status(instances: Mapping[str, _Instance], instance: str,
+                 exc: BaseException | None) -> None:
+    """Remember the status of the failed call (fmpy's exception holds it)."""
+    status = getattr(exc, "status", None)
+    if instance in instances and isinstance(status, int):
+        instances[instance].status = max(instances[instance].status, status)
 
 
 def run(system: System, progress: Callable[[int, int], None] | None = None,
@@ -399,9 +449,11 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
             stage = "exchanging the start values failed"
             current = _propagate(reads)
         except _ExchangeError as exc:
+            _note_status(instances, exc.instance, exc.__cause__)
             raise InitializationError(_failure(instances, exc.instance, exc.__cause__, log,
                                                stage)) from None
         except Exception as exc:
+            _note_status(instances, current, exc)
             raise InitializationError(_failure(instances, current, exc, log, stage)) from None
 
         steppers = [(instances[i].fmu.fmi2DoStep, instances[i].fmu.component, i)
@@ -420,14 +472,12 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
         raise InitializationError(_failure(instances, current, exc, log,
                                            "loading the FMU failed")) from None
     finally:
-        # FMI 2.0 allows no further call to an instance that returned fmi2Fatal, not
-        # even fmi2FreeInstance (pythonfmu, for one, has then already released the
-        # instance's Python objects, and freeing it again corrupts the host's heap):
-        # such an instance is left allocated.
-        fatal = {m.instance for m in log if m.status == "Fatal"}
+        for m in log:  # an instance that logged fmi2Fatal is past any call
+            if m.status == "Fatal" and m.instance in instances:
+                instances[m.instance].status = _FATAL
         for inst in reversed(order):
-            if inst in instances and inst not in fatal:
-                instances[inst].free(terminate=True)
+            if inst in instances:
+                instances[inst].free()
 
 
 _EXTRACTED: dict[tuple[str, int, int], str] = {}
@@ -692,6 +742,7 @@ def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi:
             what = "reading the recorded outputs failed"
         else:
             what = "doStep failed"
+        _note_status(instances, inst, exc)
         reason = _failure(instances, inst, exc, log, f"{what} at t = {t:.6g} s")
         return rows, done, {"time": t, "instance": inst, "reason": reason}
     return rows, done, None

@@ -24,6 +24,8 @@ with ``json`` (floats round-trip exactly through their repr).
 from __future__ import annotations
 
 import itertools
+import os
+import traceback
 from operator import itemgetter
 from typing import Any, ClassVar
 
@@ -39,6 +41,7 @@ from pythonfmu import (
 from pythonfmu.enums import Fmi2Status
 
 from .. import __version__
+from ..model.divergence import DivergenceError
 from .components import build
 from .declarations import COMPONENTS, Component
 
@@ -49,6 +52,29 @@ _PYTHONFMU_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _ZERO3 = (0.0, 0.0, 0.0)
 _PLANS_KEPT = 64
 """Most lists of value references whose checked plan a slave keeps, per call kind."""
+
+
+_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.realpath(__file__)))
+"""The uvms_cosim package folder this module runs from (in an FMU, under resources)."""
+
+
+def failure_cause(exc: BaseException) -> str:
+    """Why a call failed, in one line, for the FMU's log.
+
+    A divergence is the physics stopping (its message says what is not finite);
+    any other exception is a defect, given with its type, text, and the file and
+    line in this package where it was raised.
+    """
+    if isinstance(exc, DivergenceError):
+        return str(exc)
+    text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    inside = [frame for frame in traceback.extract_tb(exc.__traceback__)
+              if os.path.realpath(frame.filename).startswith(_PACKAGE_DIR + os.sep)]
+    if not inside:
+        return text
+    frame = inside[-1]
+    where = os.path.relpath(os.path.realpath(frame.filename), os.path.dirname(_PACKAGE_DIR))
+    return f"{text} ({where.replace(os.sep, '/')}, line {frame.lineno})"
 
 
 def _as_slice(vrs: list[int]) -> slice | None:
@@ -211,10 +237,27 @@ class ComponentSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self._initialized:
             raise RuntimeError(f"{self.instance_name}: do_step before initialization")
-        self._advance(self._core, current_time, step_size)
+        try:
+            self._advance(self._core, current_time, step_size)
+        except Exception as exc:
+            self._log_failure("fmi2DoStep", current_time, exc)
+            raise  # pythonfmu's binary turns it into an error status
         self._time = current_time + step_size
         self._stale = True
         return True
+
+    def _log_failure(self, call: str, time: float, exc: BaseException) -> None:
+        self.log(f"{self.instance_name}: {call} at t = {time:.6g} s: {failure_cause(exc)}",
+                 Fmi2Status.error)
+
+    def _refresh_in(self, call: str) -> None:
+        """:meth:`_refresh` for the FMI function ``call``, logging why it fails."""
+        self._ensure_core()  # a bad parameter value is logged where it is found
+        try:
+            self._refresh()
+        except Exception as exc:
+            self._log_failure(call, self._time, exc)
+            raise
 
     def _check(self, vrs: list[int], allowed: frozenset[int], what: str) -> None:
         if not allowed.issuperset(vrs):
@@ -226,7 +269,7 @@ class ComponentSlave(Fmi2Slave):
     def _get(self, vrs: list[int], type_: str) -> list[Any]:
         self._check(vrs, self._of_type[type_], f"get as {type_}")
         if self._stale and not self._outputs.isdisjoint(vrs):
-            self._refresh()
+            self._refresh_in(f"fmi2Get{type_}")
         values = self._values
         return [values[vr] for vr in vrs]
 
@@ -251,7 +294,7 @@ class ComponentSlave(Fmi2Slave):
         plan = self._real_get_plans.get(tuple(vrs)) or self._plan_real_get(vrs)
         where, reads_outputs = plan
         if reads_outputs and self._stale:
-            self._refresh()
+            self._refresh_in("fmi2GetReal")
         values = self._values
         if where.__class__ is slice:
             return values[where]

@@ -208,19 +208,26 @@ def _format(value) -> str:
     return str(value)
 
 
+PARTIAL_CELL = "PARTIAL"
+"""What a table shows for every metric of a run that failed midway: its numbers
+cover only the part before the failure and would read as a result."""
+
+
 def metrics_table(runs: Sequence[tuple[str, Mapping]]) -> str:
     """A markdown table of the metrics of one or more runs, side by side.
 
     Parameters
     ----------
     runs : (label, metrics) pairs; lists are shown as comma-separated per-joint values.
+        A run with ``partial`` set shows :data:`PARTIAL_CELL` in every row, and a
+        line below the table says where and why it stopped.
     """
     header = "| metric | unit | " + " | ".join(label for label, _ in runs) + " |"
     rule = "|---|---|" + "---|" * len(runs)
     lines = [header, rule]
     keys = [k for k in ORDER if any(k in m for _, m in runs)]
     for key in keys:
-        cells = [_format(m.get(key)) for _, m in runs]
+        cells = [PARTIAL_CELL if m.get("partial") else _format(m.get(key)) for _, m in runs]
         lines.append(f"| {key} | {UNITS.get(key, '')} | " + " | ".join(cells) + " |")
     partial = [(label, m["partial"]) for label, m in runs if m.get("partial")]
     for label, p in partial:
