@@ -15,7 +15,7 @@ import time as _time
 from collections.abc import Sequence
 from pathlib import Path
 
-from .cosim.master import InitializationError, RunResult
+from .cosim.master import InitializationError, RunResult, format_log
 from .cosim.output import Staging, read_csv, write_csv, write_json
 from .cosim.scenario import ALGORITHMS, ScenarioError
 from .cosim.service import DEFAULT_FMU_DIR, Prepared, build_missing, execute, prepare
@@ -68,6 +68,7 @@ def _write_run(folder: Path, prepared: Prepared, result: RunResult, metrics: dic
                figures: bool) -> None:
     write_csv(folder / "results.csv", result)
     write_json(folder / "metrics.json", metrics)
+    (folder / "log.txt").write_text(format_log(result.log), encoding="utf-8")
     if figures and len(result.time):
         write_figures(folder, [_curves(prepared, result)])
 
