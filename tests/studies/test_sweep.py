@@ -20,7 +20,12 @@ from uvms_cosim.studies.sweep import (
     load_sweep,
     unit_draw,
 )
-from uvms_cosim.studies.sweep_report import scenario_toml, summarize, write_reports
+from uvms_cosim.studies.sweep_report import (
+    scenario_toml,
+    summarize,
+    summary_markdown,
+    write_reports,
+)
 from uvms_cosim.studies.sweep_store import StoreError, SweepStore
 
 REPO = Path(__file__).resolve().parents[2]
@@ -169,6 +174,32 @@ def test_reports_summaries_and_rerunnable_worst_case(tmp_path):
     assert worst.experiment.stop == 0.5
     assert worst.components["plant"].parameters == {"m[3]": 4.0, "seed": 3}
     assert worst.components["ctrl"].fmu == "PDController"
+
+
+def test_summary_tables_count_the_failed_cases_in_every_row(tmp_path):
+    spec = load_sweep(sweep_file(tmp_path, "[seeds]\ncount = 3\n"))
+    cases = expand_cases(spec)
+    with SweepStore.open(tmp_path / "s.sqlite") as store:
+        store.add_cases(cases)
+        for k, c in enumerate(cases):
+            if c.scenario == "NN" and k != 0:  # a diverged run is a failed case
+                store.record(c.case_id, "failed", error="stopped at t = 0.2 s: diverged")
+            else:
+                store.record(c.case_id, "done", {"rms_e": [0.1 * k, 0.2, 0.3],
+                                                 "rms_ee": 0.01 * k})
+        rows = store.rows()
+    text = summary_markdown("s", {"By scenario": summarize(rows, ["rms_e", "rms_ee"])},
+                            {"rms_e": "rad", "rms_ee": "m"})
+    lines = text.splitlines()
+    header = "| metric | unit | n | failed | mean | std | min | p5 | p25 | p50 | p75 | p95 | max |"
+    assert lines.count(header) == 2
+    for group, failed in (("NN", 2), ("PD", 0)):
+        table = lines[lines.index(f"### {group}") + 6:]
+        table = table[:table.index("")]
+        assert [row.split(" | ")[0] for row in table] == [
+            "| rms_e[1]", "| rms_e[2]", "| rms_e[3]", "| rms_e[max]", "| rms_ee"]
+        assert all(row.split(" | ")[2:4] == ["1" if failed else "3", str(failed)]
+                   for row in table), table
 
 
 def test_scenario_toml_writes_elements_into_listed_vectors(tmp_path):

@@ -134,7 +134,12 @@ def _fmt(value) -> str:
 
 def summary_markdown(title: str, tables: Mapping[str, Mapping[str, dict]],
                      units: Mapping[str, str]) -> str:
-    """Markdown of :func:`summarize` results: one table per group."""
+    """Markdown of :func:`summarize` results: one table per group.
+
+    The statistics cover the finished cases only; every row says how many cases of
+    its group failed (a failed case has no metrics: its partial run's numbers would
+    read as a result).
+    """
     stats = ["mean", "std", "min", *[f"p{p}" for p in PERCENTILES], "max"]
     lines = [f"# Sweep {title}", ""]
     for heading, table in tables.items():
@@ -145,11 +150,11 @@ def summary_markdown(title: str, tables: Mapping[str, Mapping[str, dict]],
                       f"{s['pending']} not run.", ""]
             if not s["metrics"]:
                 continue
-            lines.append("| metric | unit | n | " + " | ".join(stats) + " |")
-            lines.append("|---" * (len(stats) + 3) + "|")
+            lines.append("| metric | unit | n | failed | " + " | ".join(stats) + " |")
+            lines.append("|---" * (len(stats) + 4) + "|")
             for col, st in s["metrics"].items():
                 unit = units.get(col.partition("[")[0], "")
-                lines.append(f"| {col} | {unit} | {st['n']} | "
+                lines.append(f"| {col} | {unit} | {st['n']} | {s['failed']} | "
                              + " | ".join(_fmt(st[k]) for k in stats) + " |")
             lines.append("")
     return "\n".join(lines) + "\n"
