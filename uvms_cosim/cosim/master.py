@@ -352,7 +352,7 @@ def format_log(log: Iterable[LogMessage]) -> str:
     """
     lines = []
     for m in log:
-        first, *rest = m.message.rstrip("\n").split("\n") or [""]
+        first, *rest = m.message.rstrip("\n").split("\n")
         lines.append(f"{m.instance} [{m.status}] {m.category}: {first}")
         lines += [f"  {line}" for line in rest]
     return "\n".join(lines) + "\n" if lines else ""

@@ -241,7 +241,7 @@ class ComponentSlave(Fmi2Slave):
             self._advance(self._core, current_time, step_size)
         except Exception as exc:
             self._log_failure("fmi2DoStep", current_time, exc)
-            raise  # pythonfmu's binary turns it into an error status
+            raise  # fmi2Fatal from pythonfmu's binary, fmi2Error from the guard
         self._time = current_time + step_size
         self._stale = True
         return True
@@ -249,15 +249,6 @@ class ComponentSlave(Fmi2Slave):
     def _log_failure(self, call: str, time: float, exc: BaseException) -> None:
         self.log(f"{self.instance_name}: {call} at t = {time:.6g} s: {failure_cause(exc)}",
                  Fmi2Status.error)
-
-    def _refresh_in(self, call: str) -> None:
-        """:meth:`_refresh` for the FMI function ``call``, logging why it fails."""
-        self._ensure_core()  # a bad parameter value is logged where it is found
-        try:
-            self._refresh()
-        except Exception as exc:
-            self._log_failure(call, self._time, exc)
-            raise
 
     def _check(self, vrs: list[int], allowed: frozenset[int], what: str) -> None:
         if not allowed.issuperset(vrs):
@@ -269,7 +260,12 @@ class ComponentSlave(Fmi2Slave):
     def _get(self, vrs: list[int], type_: str) -> list[Any]:
         self._check(vrs, self._of_type[type_], f"get as {type_}")
         if self._stale and not self._outputs.isdisjoint(vrs):
-            self._refresh_in(f"fmi2Get{type_}")
+            try:
+                self._refresh()
+            except Exception as exc:
+                if self._core is not None:  # a failed build has logged its own message
+                    self._log_failure(f"fmi2Get{type_}", self._time, exc)
+                raise
         values = self._values
         return [values[vr] for vr in vrs]
 
@@ -294,7 +290,12 @@ class ComponentSlave(Fmi2Slave):
         plan = self._real_get_plans.get(tuple(vrs)) or self._plan_real_get(vrs)
         where, reads_outputs = plan
         if reads_outputs and self._stale:
-            self._refresh_in("fmi2GetReal")
+            try:
+                self._refresh()
+            except Exception as exc:
+                if self._core is not None:  # a failed build has logged its own message
+                    self._log_failure("fmi2GetReal", self._time, exc)
+                raise
         values = self._values
         if where.__class__ is slice:
             return values[where]
