@@ -127,14 +127,28 @@ def test_a_python_exception_inside_an_fmu_is_named_with_its_file_and_line(tmp_pa
         break_the_weight_step.line = at + 1
 
     fmu_dir = _build_from_copy(tmp_path, break_the_weight_step)
-    from uvms_cosim.cosim.master import run
-    from uvms_cosim.cosim.scenario import load_models, load_scenario, resolve
-
-    parsed = load_scenario(scenario(tmp_path, "paper-nn", 0.2, 0.05))
-    result = run(resolve(parsed, load_models(parsed, fmu_dir), []))
-    assert result.steps == 0 and len(result.time) == 1
-    assert result.partial["reason"] == (
+    # In a child: an FMU's Python modules are imported once per process, and this one
+    # may already have loaded the NNController of the checkout.
+    done = subprocess.run([sys.executable, "-c", _RUN_AND_REPORT,
+                           str(scenario(tmp_path, "paper-nn", 0.2, 0.05)), str(fmu_dir)],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert (result["steps"], result["rows"]) == (0, 1)
+    assert result["partial"]["reason"] == (
         "ctrl (NNController): fmi2DoStep at t = 0 s: ZeroDivisionError: float division by "
         f"zero (uvms_cosim/model/controllers.py, line {break_the_weight_step.line}) "
         "(fmi2DoStep returned error)")
-    assert not [m for m in result.log if "is not allowed" in m.message]
+    assert not [m for m in result["log"] if "is not allowed" in m]
+
+
+_RUN_AND_REPORT = """
+import json, sys
+from pathlib import Path
+from uvms_cosim.cosim.master import run
+from uvms_cosim.cosim.scenario import load_models, load_scenario, resolve
+parsed = load_scenario(sys.argv[1])
+result = run(resolve(parsed, load_models(parsed, Path(sys.argv[2])), []))
+print(json.dumps({"steps": result.steps, "rows": len(result.time), "partial": result.partial,
+                  "log": [m.message for m in result.log]}))
+"""

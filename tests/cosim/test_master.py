@@ -277,7 +277,7 @@ def test_a_python_exception_in_a_third_party_fmu_is_reported_with_its_text(
         tmp_path, toy_fmu, monkeypatch):
     # A bare pythonfmu FMU: its binary reports the exception's text only, as fmi2Fatal.
     calls = _spy_on_ending_calls(monkeypatch)
-    result = run(_system(_scenario(tmp_path, toy_fmu, a=", raise_at = 4")))
+    result = run(_system(_scenario(tmp_path, toy_fmu, a=", fail_at = -4")))
     assert result.steps == 3
     assert result.partial["reason"] == (
         "a (FirstOrder): doStep failed at t = 0.3 s: the Python model raised "

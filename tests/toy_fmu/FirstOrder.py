@@ -5,9 +5,9 @@
 The step is integrated exactly with u held (zero-order hold), so the response at
 the communication points is known in closed form. An Integer counts the steps and
 a Boolean flags a positive output. ``fail_at`` (Integer, 0 = never) makes the step
-that would reach step number ``fail_at`` fail, ``raise_at`` likewise makes that step
-raise a Python exception, and a negative ``tau`` is rejected at initialization, to
-test how the master reports FMU failures.
+that would reach step number ``fail_at`` fail (a negative ``fail_at``: raise a Python
+exception at step number ``-fail_at``), and a negative ``tau`` is rejected at
+initialization, to test how the master reports FMU failures.
 """
 
 import math
@@ -30,7 +30,6 @@ class FirstOrder(Fmi2Slave):
         self.gain = 1.0
         self.y0 = 0.0
         self.fail_at = 0
-        self.raise_at = 0
         self.invert = False
         self.register_variable(Real("u", causality=Fmi2Causality.input,
                                     variability=Fmi2Variability.continuous))
@@ -43,9 +42,8 @@ class FirstOrder(Fmi2Slave):
         for name in ("tau", "gain", "y0"):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter,
                                         variability=Fmi2Variability.fixed))
-        for name in ("fail_at", "raise_at"):
-            self.register_variable(Integer(name, causality=Fmi2Causality.parameter,
-                                           variability=Fmi2Variability.fixed))
+        self.register_variable(Integer("fail_at", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.fixed))
         self.register_variable(Boolean("invert", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed))
 
@@ -58,12 +56,12 @@ class FirstOrder(Fmi2Slave):
         self.positive = self.y > 0.0
 
     def do_step(self, current_time, step_size):
-        if self.fail_at and self.steps + 1 >= self.fail_at:
+        if self.fail_at < 0 and self.steps + 1 >= -self.fail_at:
+            raise RuntimeError(f"step {self.steps + 1} raises on purpose")
+        if self.fail_at > 0 and self.steps + 1 >= self.fail_at:
             self.log(f"step {self.steps + 1} at t={current_time} s refused on purpose",
                      Fmi2Status.error)
             return False
-        if self.raise_at and self.steps + 1 >= self.raise_at:
-            raise RuntimeError(f"step {self.steps + 1} raises on purpose")
         k = -self.gain if self.invert else self.gain
         decay = math.exp(-step_size / self.tau)
         self.y = k * self.u + (self.y - k * self.u) * decay
