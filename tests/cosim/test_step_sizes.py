@@ -83,7 +83,8 @@ def test_the_in_process_grid_holds_both_outcomes(tmp_path):
 
 @pytest.mark.fmi
 @pytest.mark.parametrize(("name", "step"), [("paper-nn", 1e-3), ("paper-nn", 5e-2),
-                                            ("paper-pd", 0.1), ("paper-pd", 1.0)])
+                                            ("paper-pd", 1e-6), ("paper-pd", 0.1),
+                                            ("paper-pd", 1.0)])
 def test_through_the_fmus_a_run_ends_where_it_ends_in_process(tmp_path, fmus, name, step):
     scenario = at_step(tmp_path, name, step)
     fmu_dir = next(iter(fmus.values())).parent
