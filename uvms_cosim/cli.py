@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
-from .cosim.master import InitializationError, RunResult
+from .cosim.master import InitializationError, RunResult, format_log
 from .cosim.output import Staging, column_units, read_csv, write_csv, write_json
 from .cosim.scenario import ALGORITHMS, ScenarioError
 from .cosim.service import DEFAULT_FMU_DIR, Prepared, build_missing, execute, prepare
@@ -73,6 +73,7 @@ def _write_run(folder: Path, prepared: Prepared, result: RunResult, metrics: dic
     write_csv(folder / "results.csv", result)
     write_json(folder / "results.units.json", column_units(result, prepared.system))
     write_json(folder / "metrics.json", metrics)
+    (folder / "log.txt").write_text(format_log(result.log), encoding="utf-8")
     if figures and len(result.time):
         write_figures(folder, [_curves(prepared, result)])
 

@@ -5,7 +5,8 @@
 The step is integrated exactly with u held (zero-order hold), so the response at
 the communication points is known in closed form. An Integer counts the steps and
 a Boolean flags a positive output. ``fail_at`` (Integer, 0 = never) makes the step
-that would reach step number ``fail_at`` fail, and a negative ``tau`` is rejected at
+that would reach step number ``fail_at`` fail (a negative ``fail_at``: raise a Python
+exception at step number ``-fail_at``), and a negative ``tau`` is rejected at
 initialization, to test how the master reports FMU failures.
 """
 
@@ -55,7 +56,9 @@ class FirstOrder(Fmi2Slave):
         self.positive = self.y > 0.0
 
     def do_step(self, current_time, step_size):
-        if self.fail_at and self.steps + 1 >= self.fail_at:
+        if self.fail_at < 0 and self.steps + 1 >= -self.fail_at:
+            raise RuntimeError(f"step {self.steps + 1} raises on purpose")
+        if self.fail_at > 0 and self.steps + 1 >= self.fail_at:
             self.log(f"step {self.steps + 1} at t={current_time} s refused on purpose",
                      Fmi2Status.error)
             return False
