@@ -34,3 +34,15 @@ def build_in_child(out: Path, guard: bool = GUARD) -> dict[str, Path]:
 def fmus(tmp_path_factory) -> dict[str, Path]:
     """Every FMU, built once per session."""
     return build_in_child(tmp_path_factory.mktemp("fmus"))
+
+
+@pytest.fixture(scope="session")
+def tank_fmu(tmp_path_factory) -> Path:
+    """tests/c_fmu/Tank.c compiled into an FMU: a third-party FMU, independent of
+    pythonfmu and of this project."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "c_fmu"))
+    try:
+        from build_tank import build_tank
+    finally:
+        sys.path.pop(0)
+    return build_tank(tmp_path_factory.mktemp("tank"))

@@ -64,6 +64,19 @@ def _report_partial(name: str, result: RunResult) -> None:
               f"results are partial: {result.partial['reason']}", file=sys.stderr)
 
 
+def _report_stopped(name: str, result: RunResult) -> None:
+    if result.stopped_early:
+        print(f"uvms-cosim: {name}: stopped early: {result.stopped_early['reason']}",
+              file=sys.stderr)
+
+
+def _warn_unconnected(prepared: Prepared) -> None:
+    text = prepared.system.unconnected_text()
+    if text:
+        print(f"uvms-cosim: warning: {prepared.system.scenario.name}: {text} (--strict "
+              "makes this an error)", file=sys.stderr)
+
+
 def _write_run(folder: Path, prepared: Prepared, result: RunResult, metrics: dict,
                figures: bool) -> None:
     write_csv(folder / "results.csv", result)
@@ -80,9 +93,10 @@ def _curves(prepared: Prepared, result: RunResult) -> Curves:
 
 def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_process: bool,
                 algorithm: str | None, fmu_dir: Path, figures: bool = True,
-                progress: bool = True) -> int:
+                progress: bool = True, strict: bool = False) -> int:
     """``uvms-cosim run``: one scenario into ``out`` (default results/<stem>)."""
-    prepared = prepare(scenario, overrides, in_process, algorithm, fmu_dir)
+    prepared = prepare(scenario, overrides, in_process, algorithm, fmu_dir, strict=strict)
+    _warn_unconnected(prepared)
     result = _execute(prepared, progress)
     out = Path(out) if out is not None else Path("results") / Path(scenario).stem
     metrics = run_metrics(prepared, result, overrides)
@@ -96,6 +110,7 @@ def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_pr
     print(metrics_table([(prepared.system.scenario.name, metrics)]))
     print(f"\nwritten to {out}")
     _report_partial(prepared.system.scenario.name, result)
+    _report_stopped(prepared.system.scenario.name, result)
     return EXIT_FAILED if result.partial else 0
 
 
@@ -153,7 +168,7 @@ def _run_children(commands: Sequence[list[str]], labels: Sequence[str], workers:
 def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Sequence[str],
                     in_process: bool, algorithm: str | None, fmu_dir: Path,
                     figures: bool = True, progress: bool = True,
-                    workers: int | None = None) -> int:
+                    workers: int | None = None, strict: bool = False) -> int:
     """``uvms-cosim compare``: several scenarios, overlaid figures and one metrics table.
 
     Every scenario is checked first, so that a bad one stops the comparison before
@@ -162,7 +177,10 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
     FMUs that embed Python share their host's interpreter, so a fresh process per
     run keeps one run's module state out of the next.
     """
-    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir) for s in scenarios]
+    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir, strict=strict)
+                for s in scenarios]
+    for p in prepared:
+        _warn_unconnected(p)
     labels: list[str] = []
     for p in prepared:
         label, k = p.system.scenario.name, 2
@@ -242,6 +260,10 @@ def _parser() -> argparse.ArgumentParser:
         _fmu_dir_option(p)
         p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--strict", action="store_true",
+                       help="refuse (exit 2) unconnected inputs and instances without any "
+                            "connection, which are otherwise a warning (as strict = true "
+                            "in the scenario's [experiment])")
 
     p = sub.add_parser("run", help="run one scenario",
                        description="Run one scenario; writes results.csv, metrics.json "
@@ -408,10 +430,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "compare":
             return compare_command(args.scenarios, args.out, args.overrides,
                                    args.in_process, args.algorithm, args.fmu_dir,
-                                   not args.no_figures, not args.quiet, args.jobs)
+                                   not args.no_figures, not args.quiet, args.jobs,
+                                   args.strict)
         common = dict(overrides=args.overrides, in_process=args.in_process,
                       algorithm=args.algorithm, fmu_dir=args.fmu_dir,
-                      figures=not args.no_figures, progress=not args.quiet)
+                      figures=not args.no_figures, progress=not args.quiet,
+                      strict=args.strict)
         return run_command(args.scenario, args.out, **common)
     except (ScenarioError, CommandError) as exc:
         print(f"uvms-cosim: error: {exc}", file=sys.stderr)

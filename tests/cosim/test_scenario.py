@@ -247,11 +247,12 @@ def test_string_variables_cannot_be_recorded_or_connected():
     with pytest.raises(ScenarioError) as info:
         resolve(_string_scenario(record=("a.s",)), _string_models())
     assert str(info.value) == ("t.toml: record #1 (\"a.s\"): 'a.s' is a String output; only "
-                               "Real, Integer, Boolean outputs can be recorded")
+                               "Real, Integer, Boolean, Enumeration outputs can be recorded")
     with pytest.raises(ScenarioError) as info:
         resolve(_string_scenario(connections=(("a.s", "b.t"),)), _string_models())
     assert str(info.value) == ("t.toml: connections #1 (\"a.s\" -> \"b.t\"): 'a.s' is a "
-                               "String; the master exchanges Real, Integer, Boolean values only")
+                               "String; the master exchanges Real, Integer, Boolean, "
+                               "Enumeration values only")
 
 
 @pytest.mark.parametrize(("experiment", "message"), [

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import math
 import shutil
 import tempfile
 import time as _time
@@ -95,6 +96,9 @@ class RunResult:
     wall_time : s, initialization and stepping.
     partial : None for a complete run, else {"time": t, "reason": text} of the failure.
     log : the FMUs' log messages.
+    stopped_early : None, or {"time": t, "instance": name, "reason": text} when an FMU
+        ended the simulation before the stop time (see :func:`run`); the last row is
+        then recorded at t, the FMU's fmi2LastSuccessfulTime.
     """
 
     time: np.ndarray
@@ -104,6 +108,7 @@ class RunResult:
     wall_time: float
     partial: dict | None = None
     log: list[LogMessage] = field(default_factory=list)
+    stopped_early: dict | None = None
 
     def signal(self, name: str) -> np.ndarray:
         """The recorded column ``name`` ("instance.variable")."""
@@ -197,6 +202,11 @@ def _find_cycle(edges: Mapping[str, set[str]], candidates: list[str]) -> list[st
 _C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
 
 
+def _call_type(kind: str) -> str:
+    """The FMI calls that get and set a variable type: an Enumeration's are Integer's."""
+    return "Integer" if kind == "Enumeration" else kind
+
+
 def _vr_array(vrs: list[int]):
     return (ctypes.c_uint * len(vrs))(*vrs)
 
@@ -272,7 +282,7 @@ class _Instance:
         by_type: dict[str, tuple[list[int], list]] = {}
         for name, value in values.items():
             v = self.model.variables[name]
-            vrs, vals = by_type.setdefault(v.type, ([], []))
+            vrs, vals = by_type.setdefault(_call_type(v.type), ([], []))
             vrs.append(v.vr)
             vals.append(value)
         setters = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
@@ -341,6 +351,11 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
     progress : ``progress(k, n)`` after step k of n, about 200 times a run.
     algorithm : "gauss-seidel" or "jacobi"; None takes the scenario's.
 
+    An FMU that returns fmi2Discard from doStep with fmi2GetBooleanStatus(
+    fmi2Terminated) true asks to end the simulation (FMI 2.0): the other FMUs finish
+    that step, the outputs are exchanged and recorded once more, at the FMU's
+    fmi2LastSuccessfulTime, and the run ends normally with ``stopped_early`` set.
+
     Returns
     -------
     RunResult
@@ -406,14 +421,16 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
 
         steppers = [(instances[i].fmu.fmi2DoStep, instances[i].fmu.component, i)
                     for i in order]
-        rows, done, partial = _loop(reads, late, copies, steppers, exp.start, h, n,
-                                    plan.jacobi, progress, instances, log)
+        rows, done, partial, stopped = _loop(reads, late, copies, steppers, exp.start, h, n,
+                                             plan.jacobi, progress, instances, log)
         wall = _time.perf_counter() - wall0
         data = np.empty((rows, len(system.record)))
         for cols, arr in arrays:
             data[:, cols] = arr[:rows]
         times = exp.start + np.arange(rows) * h
-        return RunResult(times, system.columns(), data, done, wall, partial, log)
+        if stopped is not None and rows > done:  # the row recorded after the last step
+            times[-1] = stopped["time"]
+        return RunResult(times, system.columns(), data, done, wall, partial, log, stopped)
     except InitializationError:
         raise
     except Exception as exc:  # loading failed: a broken FMU file is bad input too
@@ -513,7 +530,7 @@ def step_plan(system: System, algorithm: str = "gauss-seidel") -> StepPlan:
     position = {inst: k for k, inst in enumerate(order)}
     groups: dict[tuple[str, str, str], list[Connection]] = {}
     for c in system.connections:
-        groups.setdefault((c.src, c.dst, c.type), []).append(c)
+        groups.setdefault((c.src, c.dst, _call_type(c.type)), []).append(c)
     # Gauss-Seidel reads an FMU before the sets from FMUs later in the order (or from
     # itself): those inputs are not yet set when it is read.
     unset: dict[str, set[str]] = {inst: set() for inst in order}
@@ -523,7 +540,8 @@ def step_plan(system: System, algorithm: str = "gauss-seidel") -> StepPlan:
                 unset[dst].update(c.dst_var for c in conns)
     recorded: dict[tuple[str, str], list[str]] = {}
     for inst, var in system.record:
-        recorded.setdefault((inst, system.models[inst].variables[var].type), []).append(var)
+        kind = _call_type(system.models[inst].variables[var].type)
+        recorded.setdefault((inst, kind), []).append(var)
 
     by_destination = sorted(groups.items(), key=lambda item: position[item[0][1]])
 
@@ -641,10 +659,18 @@ def _propagate(reads: list[tuple]) -> str:
 
 
 def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi: bool,
-          progress, instances, log) -> tuple[int, int, dict | None]:
-    """The communication loop. Returns (rows recorded, steps done, partial or None)."""
+          progress, instances, log) -> tuple[int, int, dict | None, dict | None]:
+    """The communication loop.
+
+    Returns (rows recorded, steps done, partial or None, stopped early or None). After
+    an FMU ended the simulation, one more row is recorded, unless that FMU made no
+    progress in its last step (then the row before it is already its last state).
+    """
+    from fmpy.fmi1 import FMICallException
+
     stride = max(1, n // 200)
     rows = done = 0
+    stopped: dict | None = None
     phase = ""
     src = dst = inst = ""
     t = start
@@ -674,12 +700,22 @@ def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi:
                     for set_, dc, dvr, dn, dbuf, dst in sends:  # noqa: B007
                         set_(dc, dvr, dn, dbuf)
             rows = k + 1
-            if k == n:
+            if k == n or stopped is not None:
                 break
             phase = "step"
+            mark = len(log)
             for do_step, c, inst in steppers:  # noqa: B007
-                do_step(c, t, h, 1)
+                try:
+                    do_step(c, t, h, 1)
+                except FMICallException as exc:
+                    end = _terminated_at(instances[inst], exc, t, log[mark:])
+                    if end is None:
+                        raise
+                    if stopped is None or end < stopped["time"]:
+                        stopped = _stop_record(instances[inst], end, t, log)
             done = k + 1
+            if stopped is not None and stopped["time"] <= t:
+                break
             if progress is not None and done % stride == 0:
                 progress(done, n)
     except Exception as exc:
@@ -693,5 +729,41 @@ def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi:
         else:
             what = "doStep failed"
         reason = _failure(instances, inst, exc, log, f"{what} at t = {t:.6g} s")
-        return rows, done, {"time": t, "instance": inst, "reason": reason}
-    return rows, done, None
+        return rows, done, {"time": t, "instance": inst, "reason": reason}, None
+    return rows, done, None, stopped
+
+
+def _terminated_at(instance: _Instance, exc: Exception, t: float,
+                   step_log: list[LogMessage]) -> float | None:
+    """When a doStep from t that raised ``exc`` is the FMU asking to end the simulation
+    (fmi2Discard, then fmi2GetBooleanStatus(fmi2Terminated) true), the time it reached:
+    its fmi2LastSuccessfulTime (t when it cannot say). Otherwise None: a failure.
+
+    A step for which the FMU logged an error is a failure even so: pythonfmu, for one,
+    answers fmi2Terminated true after every step its model refused.
+    """
+    from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
+
+    if getattr(exc, "status", None) != 2:  # fmi2Discard
+        return None
+    if any(m.instance == instance.name and m.status in ("Error", "Fatal") for m in step_log):
+        return None
+    try:
+        if not instance.fmu.getBooleanStatus(fmi2Terminated):
+            return None
+    except Exception:  # an FMU that cannot tell has not asked to terminate
+        return None
+    try:
+        end = float(instance.fmu.getRealStatus(fmi2LastSuccessfulTime))
+    except Exception:
+        return t
+    return end if math.isfinite(end) else t
+
+
+def _stop_record(instance: _Instance, end: float, t: float, log: list[LogMessage]) -> dict:
+    """The ``stopped_early`` entry of an FMU that ended the simulation at ``end``."""
+    said = fmu_messages(log, instance.name)
+    reason = (f"{instance.name} ({instance.model.model_name}) ended the simulation at "
+              f"t = {end:.6g} s (fmi2Terminated in the step from {t:.6g} s)")
+    return {"time": end, "instance": instance.name,
+            "reason": reason + (f": {said}" if said else "")}

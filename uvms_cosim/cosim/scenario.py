@@ -10,6 +10,7 @@ values), the connections between them, the experiment and what to record::
     stop = 5.0                   # s, > start
     step = 1e-3                  # s, the communication step; must divide stop - start
     algorithm = "gauss-seidel"   # or "jacobi"
+    strict = false               # true: an unconnected input is an error
 
     [components.plant]
     fmu = "UvmsArm"              # a built-in FMU, or a path to an .fmu (relative to this file)
@@ -28,8 +29,10 @@ Names are ``instance.variable`` with the FMU's own (structured) variable names. 
 vector name such as ``plant.q`` stands for all its elements ``q[1]``, ``q[2]``, ...;
 a list value of a parameter sets the elements in order. ``parameters`` may set
 parameters and the start values of inputs. ``record`` takes outputs only; a bare
-instance name records all its outputs. Connections and recording take Real, Integer
-and Boolean variables (String outputs are left out of a bare or default record).
+instance name records all its outputs. Connections and recording take Real, Integer,
+Boolean and Enumeration variables (String outputs are left out of a bare or default
+record). An Enumeration is its own type: it connects only to an Enumeration with the
+same items, and its values are its items' names or numbers.
 The top-level ``connections``, ``record`` and ``description`` keys must come before
 the first table, as TOML requires.
 
@@ -39,6 +42,10 @@ shape; :func:`resolve` checks it against the model descriptions of the FMUs
 and length, no input is fed twice, values have the declared type) and applies the
 ``--set`` overrides. Every problem raises :class:`ScenarioError`, whose text names
 the file, the entry and what was expected.
+
+An input that no connection feeds and that the scenario gives no value stays at its
+start value: :attr:`System.unconnected` lists such inputs, and the instances without
+any connection; with ``strict`` they are an error.
 """
 
 from __future__ import annotations
@@ -73,12 +80,12 @@ _ROLE_SOURCES = {
 }
 
 _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
-EXCHANGED_TYPES = ("Real", "Integer", "Boolean")
+EXCHANGED_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
 """The variable types that the master connects and records."""
 
 _TOP_KEYS = ("name", "description", "experiment", "components", "connections", "record",
              "metrics")
-_EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm")
+_EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "strict")
 _COMPONENT_KEYS = ("fmu", "parameters", "description")
 
 
@@ -117,12 +124,14 @@ class VariableInfo:
     Attributes
     ----------
     name : FMI name ("q[1]", "model.m[2]").
-    type : "Real", "Integer", "Boolean" or "String" (enumerations count as Integer).
+    type : "Real", "Integer", "Boolean", "Enumeration" or "String".
     causality : "parameter", "calculatedParameter", "input", "output", "local", ...
     variability : "constant", "fixed", "tunable", "discrete" or "continuous".
     vr : value reference.
     unit : declared unit (own or through the declared type); None when none.
     start : declared start value, if any.
+    declared_type : the name of its declared type (an Enumeration's type), if any.
+    items : an Enumeration's items as (name, value) pairs, in declared order.
     """
 
     name: str
@@ -132,6 +141,13 @@ class VariableInfo:
     vr: int
     unit: str | None = None
     start: Value | None = None
+    declared_type: str | None = None
+    items: tuple[tuple[str, int], ...] = ()
+
+    def items_text(self) -> str:
+        """An Enumeration's type and items for messages: "Valve (closed = 1, open = 2)"."""
+        listed = ", ".join(f"{name} = {value}" for name, value in self.items)
+        return f"{self.declared_type} ({listed})"
 
 
 @dataclass(frozen=True)
@@ -206,9 +222,14 @@ def read_model_info(path: Path) -> ModelInfo:
                          "co-simulation FMU")
     variables = {}
     for v in md.modelVariables:
-        kind = "Integer" if v.type == "Enumeration" else v.type
-        variables[v.name] = VariableInfo(v.name, kind, v.causality, v.variability,
-                                         int(v.valueReference), _unit_of(v), v.start)
+        declared = getattr(v, "declaredType", None)
+        items: tuple[tuple[str, int], ...] = ()
+        if v.type == "Enumeration" and declared is not None:
+            items = tuple((item.name, int(item.value)) for item in declared.items)
+        variables[v.name] = VariableInfo(v.name, v.type, v.causality, v.variability,
+                                         int(v.valueReference), _unit_of(v), v.start,
+                                         declared.name if declared is not None else None,
+                                         items)
     dependencies: dict[str, frozenset[str] | None] = {}
     for unknown in md.outputs:
         deps = unknown.dependencies
@@ -240,12 +261,14 @@ def builtin_model_info(name: str) -> ModelInfo:
 # --------------------------------------------------------------------------- the file
 @dataclass(frozen=True)
 class Experiment:
-    """Start and stop time (s), communication step (s) and algorithm."""
+    """Start and stop time (s), communication step (s), algorithm, and whether an
+    unconnected input is an error (``strict``)."""
 
     start: float
     stop: float
     step: float
     algorithm: str = "gauss-seidel"
+    strict: bool = False
 
     @property
     def steps(self) -> int:
@@ -348,7 +371,10 @@ def _experiment(file, table: object) -> Experiment:
     if algorithm not in ALGORITHMS:
         raise ScenarioError(file, "experiment.algorithm",
                             f"expected one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
-    return Experiment(float(start), float(stop), float(step), algorithm)
+    strict = table.get("strict", False)
+    if not isinstance(strict, bool):
+        raise ScenarioError(file, "experiment.strict", f"expected true or false, got {strict!r}")
+    return Experiment(float(start), float(stop), float(step), algorithm, strict)
 
 
 def _component(file, path: Path, instance: str, table: object) -> ComponentSpec:
@@ -458,7 +484,11 @@ def load_scenario(path: str | Path) -> Scenario:
 # --------------------------------------------------------------------------- resolution
 @dataclass(frozen=True)
 class Connection:
-    """One scalar connection from an output to an input."""
+    """One scalar connection from an output to an input.
+
+    ``type`` is the variables' type; Enumeration values travel through the FMI
+    Integer calls.
+    """
 
     src: str
     src_var: str
@@ -492,9 +522,62 @@ class System:
     def experiment(self) -> Experiment:
         return self.scenario.experiment
 
+    @property
+    def unconnected(self) -> dict[str, tuple[str, ...]]:
+        """Instance -> its inputs that no connection feeds and the scenario gives no
+        value (they stay at their start values), in declaration order; only instances
+        that have such inputs."""
+        fed = {(c.dst, c.dst_var) for c in self.connections}
+        out = {}
+        for inst, model in self.models.items():
+            names = tuple(n for n in model.names("input")
+                          if (inst, n) not in fed and n not in self.values[inst])
+            if names:
+                out[inst] = names
+        return out
+
+    @property
+    def isolated(self) -> tuple[str, ...]:
+        """Instances that no connection starts or ends at, in a system of several."""
+        if len(self.models) < 2:
+            return ()
+        linked = {c.src for c in self.connections} | {c.dst for c in self.connections}
+        return tuple(inst for inst in self.models if inst not in linked)
+
+    def unconnected_text(self) -> str:
+        """:attr:`unconnected` and :attr:`isolated` in one line; "" when there are none."""
+        parts = []
+        if self.unconnected:
+            names = ", ".join(f"{inst}.{n}" for inst, inputs in self.unconnected.items()
+                              for n in _ranges(inputs))
+            parts.append(f"unconnected inputs left at their start values: {names}")
+        if self.isolated:
+            parts.append("instances without any connection: " + ", ".join(self.isolated))
+        return "; ".join(parts)
+
     def columns(self) -> list[str]:
         """Recorded column names "instance.variable" in order."""
         return [f"{i}.{v}" for i, v in self.record]
+
+
+def _ranges(names: Sequence[str]) -> list[str]:
+    """Names with each run of a vector's consecutive elements written once: ``i[1..3]``."""
+    out: list[str] = []
+    run: tuple[str, int, int] | None = None  # base, first and last index
+    for name in [*names, ""]:
+        m = re.fullmatch(r"(.+)\[(\d+)\]", name)
+        if run is not None and m and m.group(1) == run[0] and int(m.group(2)) == run[2] + 1:
+            run = (run[0], run[1], run[2] + 1)
+            continue
+        if run is not None:
+            base, first, last = run
+            out.append(f"{base}[{first}]" if first == last else f"{base}[{first}..{last}]")
+            run = None
+        if m:
+            run = (m.group(1), int(m.group(2)), int(m.group(2)))
+        elif name:
+            out.append(name)
+    return out
 
 
 def _split(file, entry: str, endpoint: str, models: Mapping[str, ModelInfo]):
@@ -539,6 +622,8 @@ def coerce_value(variable: VariableInfo, value: object, text: bool = False) -> V
         With a message saying what was expected.
     """
     kind = variable.type
+    if kind == "Enumeration":
+        return _enumeration_value(variable, value.strip() if text else value)
     if text:
         assert isinstance(value, str)
         s = value.strip()
@@ -577,6 +662,25 @@ def coerce_value(variable: VariableInfo, value: object, text: bool = False) -> V
     if not isinstance(value, str):
         raise ValueError(f"expected a String, got {_toml(value)}")
     return value
+
+
+def _enumeration_value(variable: VariableInfo, value: object) -> int:
+    """An item of ``variable``'s Enumeration, given by its name or its value."""
+    by_name = dict(variable.items)
+    if isinstance(value, str) and value in by_name:
+        return by_name[value]
+    number = value
+    if isinstance(value, str):
+        try:
+            number = int(value)
+        except ValueError:
+            number = None
+    if isinstance(number, int) and not isinstance(number, bool) and \
+            number in by_name.values():
+        return number
+    shown = f"'{value}'" if isinstance(value, str) else _toml(value)
+    raise ValueError(f"expected an item of {variable.items_text()} by name or value, "
+                     f"got {shown}")
 
 
 def _toml(value: object) -> str:
@@ -638,7 +742,7 @@ def override_value(text: str) -> bool | int | float:
 
 
 def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
-            overrides: Iterable[str] = ()) -> System:
+            overrides: Iterable[str] = (), strict: bool = False) -> System:
     """Check a scenario against the model infos of its components.
 
     Parameters
@@ -646,11 +750,14 @@ def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
     scenario : from :func:`load_scenario`.
     models : instance -> model info for every component of the scenario.
     overrides : ``INSTANCE.VAR=VALUE`` texts (``--set``), applied after the file.
+    strict : refuse unconnected inputs and instances without any connection (as
+        ``strict = true`` in the scenario's ``[experiment]`` does).
 
     Raises
     ------
     ScenarioError
-        For any unknown name, wrong type, bad connection or bad override.
+        For any unknown name, wrong type, bad connection or bad override, and in
+        strict mode for an unconnected input.
     """
     file = scenario.file
     models = dict(models)
@@ -730,6 +837,9 @@ def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
             if ua.type != ub.type:
                 raise ScenarioError(file, entry, f"types differ: '{sa}.{xa}' is {ua.type}, "
                                     f"'{sb}.{xb}' is {ub.type}")
+            if ua.type == "Enumeration" and set(ua.items) != set(ub.items):
+                raise ScenarioError(file, entry, f"enumerations differ: '{sa}.{xa}' is "
+                                    f"{ua.items_text()}, '{sb}.{xb}' is {ub.items_text()}")
             if ua.type not in EXCHANGED_TYPES:
                 raise ScenarioError(file, entry, f"'{sa}.{xa}' is a {ua.type}; the master "
                                     f"exchanges {', '.join(EXCHANGED_TYPES)} values only")
@@ -777,7 +887,11 @@ def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
     for inst, base in roles.values():
         record += [(inst, n) for n in models[inst].expand(base)]
     record = list(dict.fromkeys(record))
-    return System(scenario, models, values, tuple(connections), tuple(record), roles)
+    system = System(scenario, models, values, tuple(connections), tuple(record), roles)
+    if (strict or scenario.experiment.strict) and system.unconnected_text():
+        raise ScenarioError(file, "connections", f"{system.unconnected_text()}; strict mode "
+                            "wants every input connected or given a value")
+    return system
 
 
 def _key(name: str) -> str:

@@ -37,10 +37,11 @@ def build_missing(names: Sequence[str], fmu_dir: Path) -> None:
 
 def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process: bool = False,
             algorithm: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
-            build: bool = True) -> Prepared:
+            build: bool = True, strict: bool = False) -> Prepared:
     """Load and check a scenario against its FMUs (or the declarations, in process).
 
-    ``build`` builds missing built-in FMUs into ``fmu_dir``.
+    ``build`` builds missing built-in FMUs into ``fmu_dir``; ``strict`` refuses
+    unconnected inputs (see :func:`~uvms_cosim.cosim.scenario.resolve`).
 
     Raises
     ------
@@ -54,7 +55,7 @@ def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process
         models = builtin_models(scenario)
     else:
         models = load_models(scenario, fmu_dir, build_missing if build else None)
-    system = resolve(scenario, models, overrides)
+    system = resolve(scenario, models, overrides, strict)
     try:
         exchange_order(system.models, system.connections)
     except AlgebraicLoopError as exc:

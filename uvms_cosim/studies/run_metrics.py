@@ -43,5 +43,9 @@ def run_metrics(prepared: Prepared, result: RunResult, overrides: Sequence[str])
         wall_time=result.wall_time,
         realtime_factor=simulated / result.wall_time if result.wall_time > 0 else None,
         partial=result.partial,
+        stopped_early=result.stopped_early,
+        unconnected={"inputs": {inst: list(names)
+                                for inst, names in system.unconnected.items()},
+                     "instances": list(system.isolated)},
     )
     return metrics
