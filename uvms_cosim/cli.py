@@ -296,10 +296,13 @@ def _parser() -> argparse.ArgumentParser:
 def _validate_parser(sub) -> None:
     p = sub.add_parser(
         "validate", help="check FMUs; the exit code is the number of problems",
-        description="Check FMUs: fmpy's validator, the declaration table (built-in FMUs), "
-                    "FMU state save/restore and serialization, fmi2Reset, and calls the "
-                    "standard forbids (each must return fmi2Error and log why). Each FMU "
-                    "is checked in its own process, so a crash is reported as a problem.",
+        description="Check FMUs against FMI 2.0: fmpy's validator, FMU state save/restore "
+                    "and serialization, fmi2Reset; then against this project's contract: "
+                    "the declaration table (built-in FMUs) and calls the standard forbids "
+                    "(each must return fmi2Error and log why). A failed contract check is a "
+                    "problem of a uvms-cosim FMU and a 'contract' finding, not counted, of "
+                    "any other FMU. Each FMU is checked in its own process, so a crash is "
+                    "reported as a problem.",
         epilog="Exit code: the total number of problems, capped at 125 (0: all passed); "
                "2 for an FMU argument that does not exist.")
     p.add_argument("fmus", nargs="*", metavar="FMU",

@@ -1,5 +1,6 @@
 """``uvms-cosim validate``: the built FMUs pass every check, a stock pythonfmu FMU and a
-crashing one are reported with exact problems and an exit code equal to their number."""
+crashing one are reported with exact problems and an exit code equal to their number,
+and a standard-compliant FMU of another tool passes with contract findings only."""
 
 from __future__ import annotations
 
@@ -31,12 +32,13 @@ def table(stdout: str) -> dict[str, list[tuple[str, str, str]]]:
     out: dict[str, list[tuple[str, str, str]]] = {}
     model = None
     for line in stdout.splitlines():
-        head = re.match(r"^(\S+) \(.*\): \d+ problem\(s\)$", line)
+        head = re.match(r"^(\S+) \(.*\): \d+ problem\(s\)(, \d+ contract finding\(s\))?$",
+                        line)
         if head:
             model = head.group(1)
             out[model] = []
             continue
-        row = re.match(r"^  (\S.*?)  +(passed|failed|skipped) +(.*)$", line)
+        row = re.match(r"^  (\S.*?)  +(passed|failed|finding|skipped) +(.*)$", line)
         if row and model is not None:
             out[model].append((row.group(1).strip(), row.group(2), row.group(3)))
     return out
@@ -90,7 +92,9 @@ def test_cli_passes_every_check_of_the_built_fmus(fmus):
                 == "skipped"
         assert set(results.values()) == {"passed"}, model
     assert done.stdout.splitlines()[-1] == (
-        "4 FMU(s): 71 checks passed, 0 failed, 2 skipped; 0 problem(s) in 0 FMU(s)")
+        "4 FMU(s): 71 checks passed, 0 failed, 0 contract findings, 2 skipped; 0 problem(s) "
+        "in 0 FMU(s)")
+    assert f"  {validate.CONTRACT_HEADING}" in done.stdout.splitlines()
     assert [line for line in done.stderr.splitlines()] == [
         f"validating {fmu_dir / name}.fmu" for name in COMPONENTS]
 
@@ -186,44 +190,115 @@ def test_state_and_reset_checks_ran(reports):
 STOCK_PROBLEMS = [
     ("fmpy validate", "failed", "ModelStructure/InitialUnknowns does not contain the "
      "expected set of variables. Expected {positive, steps, y} but was {}."),
-    ("declarations", "skipped", "not a uvms-cosim FMU (generationTool 'PythonFMU 0.7.0'): "
-     "no declaration table"),
     ("state: get/set", "skipped", "canGetAndSetFMUstate is false"),
     ("state: serialize", "skipped", "canSerializeFMUstate is false"),
     ("reset", "passed", "35 steps after fmi2Reset identical to a fresh instance"),
-    ("bad call: wrong GUID", "failed", "fmi2Instantiate returned an instance for a wrong GUID"),
-    ("bad call: doStep before initialization", "failed", "returned fmi2OK"),
-    ("bad call: zero step", "failed", "returned fmi2OK"),
-    ("bad call: negative step", "failed", "returned fmi2OK"),
-    ("bad call: communication point ahead of time", "failed", "returned fmi2OK"),
-    ("bad call: setReal on output y", "failed", "returned fmi2OK"),
-    ("bad call: setReal on fixed parameter tau after initialization", "failed",
+    ("declarations", "skipped", "not a uvms-cosim FMU (generationTool 'PythonFMU 0.7.0'): "
+     "no declaration table"),
+    ("bad call: wrong GUID", "finding", "fmi2Instantiate returned an instance for a wrong GUID"),
+    ("bad call: doStep before initialization", "finding", "returned fmi2OK"),
+    ("bad call: zero step", "finding", "returned fmi2OK"),
+    ("bad call: negative step", "finding", "returned fmi2OK"),
+    ("bad call: communication point ahead of time", "finding", "returned fmi2OK"),
+    ("bad call: setReal on output y", "finding", "returned fmi2OK"),
+    ("bad call: setReal on fixed parameter tau after initialization", "finding",
      "returned fmi2OK"),
-    ("bad call: NaN parameter tau", "failed", "returned fmi2OK"),
-    ("bad call: unknown value reference 9", "failed", "returned fmi2Fatal but logged no message"),
-    ("bad call: NaN input u", "failed", "returned fmi2OK"),
-    ("bad call: inf input u", "failed", "returned fmi2OK"),
+    ("bad call: NaN parameter tau", "finding", "returned fmi2OK"),
+    ("bad call: unknown value reference 9", "finding",
+     "returned fmi2Fatal but logged no message"),
+    ("bad call: NaN input u", "finding", "returned fmi2OK"),
+    ("bad call: inf input u", "finding", "returned fmi2OK"),
     ("invalid parameters", "skipped", "not a uvms-cosim FMU: its physical limits are unknown"),
 ]
 
 
-def test_stock_pythonfmu_fmu_fails_with_exact_problems(stock_toy):
+def test_stock_pythonfmu_fmu_counts_only_what_the_standard_requires(stock_toy):
     done = cli("validate", stock_toy)
-    assert done.returncode == 12, done.stdout + done.stderr
+    assert done.returncode == 1, done.stdout + done.stderr  # its model description
     assert table(done.stdout) == {"FirstOrder": STOCK_PROBLEMS}
-    assert done.stdout.splitlines()[0] == f"FirstOrder ({stock_toy}): 12 problem(s)"
+    assert done.stdout.splitlines()[0] == (f"FirstOrder ({stock_toy}): 1 problem(s), 11 "
+                                           "contract finding(s)")
     assert done.stdout.splitlines()[-1] == (
-        "1 FMU(s): 1 checks passed, 12 failed, 4 skipped; 12 problem(s) in 1 FMU(s)")
+        "1 FMU(s): 1 checks passed, 1 failed, 11 contract findings, 4 skipped; 1 problem(s) "
+        "in 1 FMU(s)")
 
 
 def test_a_crash_is_a_problem_and_the_next_fmu_is_still_checked(crashing_toy, fmus):
     done = cli("validate", crashing_toy, fmus["PDController"])
     rows = table(done.stdout)
-    assert rows["FirstOrder"][:4] == STOCK_PROBLEMS[:4]
-    assert rows["FirstOrder"][4:] == [
+    assert rows["FirstOrder"][:3] == STOCK_PROBLEMS[:3]
+    assert rows["FirstOrder"][3:] == [
         ("process", "failed", "crashed with signal 11 during check 'reset'")]
     assert {result for _, result, _ in rows["PDController"]} == {"passed"}
     assert done.returncode == 2  # fmpy's problem and the crash
+
+
+@pytest.fixture(scope="module")
+def early_step_crashing_toy(stock_toy, tmp_path_factory) -> Path:
+    """The stock toy whose fmi2DoStep before initialization dereferences NULL."""
+    target = tmp_path_factory.mktemp("early_crash_toy") / "FirstOrder.fmu"
+    with zipfile.ZipFile(stock_toy) as src, zipfile.ZipFile(target, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "resources/FirstOrder.py":
+                text = data.decode()
+                for marker, added in (
+                        ("    def exit_initialization_mode(self):\n",
+                         "        self._ready = True\n"),
+                        ("    def do_step(self, current_time, step_size):\n",
+                         "        if not getattr(self, '_ready', False):\n"
+                         "            import ctypes\n"
+                         "            ctypes.string_at(0)\n")):
+                    assert marker in text
+                    text = text.replace(marker, marker + added)
+                data = text.encode()
+            dst.writestr(info, data)
+    return target
+
+
+def test_a_crash_in_a_contract_check_of_another_fmu_is_a_finding(early_step_crashing_toy):
+    done = cli("validate", early_step_crashing_toy)
+    rows = table(done.stdout)["FirstOrder"]
+    assert rows == [*STOCK_PROBLEMS[:6], (
+        "process", "finding",
+        "crashed with signal 11 during check 'bad call: doStep before initialization'")]
+    assert done.returncode == 1  # fmpy's problem only
+
+
+# ------------------------------------------------------------------ another tool's FMU
+TANK_CHECKS = [
+    ("fmpy validate", "passed", "no problem"),
+    ("state: get/set", "passed", "saved at step 25, 35 steps identical"),
+    ("state: serialize", "passed", "64 bytes into a fresh instance, 35 steps identical"),
+    ("reset", "passed", "35 steps after fmi2Reset identical to a fresh instance"),
+    ("declarations", "skipped", "not a uvms-cosim FMU (generationTool 'hand-written C'): no "
+     "declaration table"),
+    ("bad call: wrong GUID", "passed", "NULL: fmi2Instantiate: wrong GUID or FMU type"),
+    ("bad call: doStep before initialization", "finding", "returned fmi2OK"),
+    ("bad call: zero step", "finding", "returned fmi2OK"),
+    ("bad call: negative step", "finding", "returned fmi2OK"),
+    ("bad call: communication point ahead of time", "finding", "returned fmi2OK"),
+    ("bad call: setReal on output volume", "finding", "returned fmi2OK"),
+    ("bad call: setReal on fixed parameter capacity after initialization", "finding",
+     "returned fmi2OK"),
+    ("bad call: NaN parameter capacity", "finding", "returned fmi2OK"),
+    ("bad call: unknown value reference 4", "passed",
+     "fmi2Error: fmi2SetReal: unknown value reference 4"),
+    ("bad call: NaN input inflow", "finding", "returned fmi2OK"),
+    ("bad call: inf input inflow", "finding", "returned fmi2OK"),
+    ("invalid parameters", "skipped", "not a uvms-cosim FMU: its physical limits are unknown"),
+]
+
+
+def test_standard_compliant_fmu_of_another_tool_passes_with_contract_findings(tank_fmu):
+    done = cli("validate", tank_fmu)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert table(done.stdout) == {"Tank": TANK_CHECKS}
+    lines = done.stdout.splitlines()
+    assert lines[0] == f"Tank ({tank_fmu}): 0 problem(s), 9 contract finding(s)"
+    assert lines[7] == f"  {validate.CONTRACT_HEADING}"
+    assert lines[-1] == ("1 FMU(s): 6 checks passed, 0 failed, 9 contract findings, 2 "
+                         "skipped; 0 problem(s) in 0 FMU(s)")
 
 
 def test_unknown_fmu_argument_is_bad_input(tmp_path):
@@ -235,6 +310,17 @@ def test_unknown_fmu_argument_is_bad_input(tmp_path):
 
 
 # ------------------------------------------------------------------ pieces
+def test_contract_checks_count_as_problems_only_for_uvms_cosim_fmus():
+    checks = [validate.failed("fmpy validate", "p"), validate.failed("bad call: x", ["q", "r"])]
+    checks[1].kind = validate.CONTRACT
+    ours = validate.FmuReport("a.fmu", "A", checks, ours=True)
+    other = validate.FmuReport("b.fmu", "B", checks, ours=False)
+    assert (ours.problems, ours.findings, validate.exit_code([ours])) == (3, 0, 3)
+    assert (other.problems, other.findings, validate.exit_code([other])) == (1, 2, 1)
+    assert [other.shown(c) for c in checks] == ["failed", "finding"]
+    assert [ours.shown(c) for c in checks] == ["failed", "failed"]
+
+
 def test_exit_code_is_the_number_of_problems_capped_at_125():
     one = validate.FmuReport("a.fmu", "A", [validate.failed("x", ["p"] * 100)])
     two = validate.FmuReport("b.fmu", "B", [validate.failed("y", ["q"] * 30),

@@ -5,19 +5,29 @@ so that an FMU that crashes its host is reported as a problem instead of ending 
 validation. The child reports each check as one JSON line on stdout, announcing a
 check before running it, so the parent knows which check a crash interrupted.
 
-The checks of one FMU, each passed, failed (one problem or more) or skipped:
+The checks of one FMU, each passed, failed (one problem or more) or skipped. First
+what FMI 2.0 requires of every FMU:
 
 - ``fmpy validate``: every problem of ``fmpy.validation.validate_fmu``;
+- ``state: get/set`` and ``state: serialize``: when the FMU claims the capability, a
+  state saved at t and restored (into the same instance, or serialized into a fresh
+  one) gives the same outputs bit for bit as the run that went on from t;
+- ``reset``: fmi2Reset and a re-run give the run of a fresh instance, bit for bit.
+
+Then the ``contract`` checks, this project's own rules beyond the standard, which its
+FMUs keep (FMI 2.0 forbids the calls below to the host, but does not oblige an FMU to
+detect them, nor says what it logs):
+
 - ``declarations``: the model description's variables are those of
   ``declarations.COMPONENTS`` (built-in FMUs only);
-- ``state: get/set`` and ``state: serialize``: a state saved at t and restored (into
-  the same instance, or serialized into a fresh one) gives the same outputs bit for
-  bit as the run that went on from t;
-- ``reset``: fmi2Reset and a re-run give the run of a fresh instance, bit for bit;
 - ``bad call: ...``: each call the standard forbids must not return fmi2OK, and
-  must log a message that names the variable or what was allowed;
+  must log a message that names the variable or what was allowed (a wrong GUID, a
+  bad step, a set on an output or a fixed parameter, NaN and inf values, ...);
 - ``invalid parameter ...``: a physically invalid parameter (built-in FMUs only)
   must make fmi2ExitInitializationMode fail with a message naming it.
+
+A failed contract check is a problem of a uvms-cosim FMU; of any other FMU it is a
+``contract`` finding, reported but not counted in the exit code.
 """
 
 from __future__ import annotations
@@ -47,6 +57,12 @@ _MARK = "@@uvms-validate "
 """Prefix of the child's report lines; anything else on its stdout is the FMU's."""
 
 PASSED, FAILED, SKIPPED = "passed", "failed", "skipped"
+FINDING = "finding"
+"""How a failed contract check of an FMU of another tool is shown."""
+_OUTPUT_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
+"""The output types the state and reset checks compare, in the order they are read."""
+STANDARD, CONTRACT = "standard", "contract"
+"""The kinds of check: what FMI 2.0 requires, and this project's stricter contract."""
 
 EXERCISE_PARAMETERS: dict[str, dict[str, float | int]] = {
     "UvmsArm": {"pulse_start": 0.03, "pulse_stop": 0.05, "w_period": 0.002, "seed": 11},
@@ -84,12 +100,14 @@ class Check:
     result : "passed", "failed" or "skipped".
     detail : one line: why it failed or was skipped, or what was seen.
     problems : one line per problem; empty unless failed.
+    kind : "standard" (FMI 2.0 requires it) or "contract" (this project's rules).
     """
 
     name: str
     result: str
     detail: str = ""
     problems: list[str] = field(default_factory=list)
+    kind: str = STANDARD
 
 
 def passed(name: str, detail: str = "") -> Check:
@@ -118,16 +136,33 @@ class FmuReport:
     fmu : the path given.
     model : the model name, or the file stem when the FMU could not be read.
     checks : in the order they ran.
+    ours : a uvms-cosim FMU, bound by the contract checks too.
     """
 
     fmu: str
     model: str
     checks: list[Check] = field(default_factory=list)
+    ours: bool = True
+
+    def counts(self, check: Check) -> bool:
+        """Whether the problems of ``check`` count: always for a standard check, for a
+        contract check only in a uvms-cosim FMU."""
+        return check.kind == STANDARD or self.ours
+
+    def shown(self, check: Check) -> str:
+        """The result column of ``check``: a failed contract check of another tool's
+        FMU is a "finding"."""
+        return check.result if self.counts(check) or check.result != FAILED else FINDING
 
     @property
     def problems(self) -> int:
-        """Number of problems over all checks."""
-        return sum(len(c.problems) for c in self.checks)
+        """Number of problems over the checks that count."""
+        return sum(len(c.problems) for c in self.checks if self.counts(c))
+
+    @property
+    def findings(self) -> int:
+        """Number of contract findings: problems of contract checks that do not count."""
+        return sum(len(c.problems) for c in self.checks if not self.counts(c))
 
 
 # --------------------------------------------------------------------------- FMI calls
@@ -203,7 +238,7 @@ class FmuUnderTest:
 
         self.real_inputs = where("input")
         self.real_outputs = where("output")
-        self.outputs = where("output", ("Real", "Integer", "Boolean"))
+        self.outputs = where("output", _OUTPUT_TYPES)
         experiment = self.md.defaultExperiment
         step = experiment.stepSize if experiment is not None else None
         self.step = float(step) if step else 1e-3
@@ -236,7 +271,7 @@ class FmuUnderTest:
         for name, value in values.items():
             v = self.by_name[name]
             setter = {"Real": slave.setReal, "Integer": slave.setInteger,
-                      "Boolean": slave.setBoolean}[v.type]
+                      "Enumeration": slave.setInteger, "Boolean": slave.setBoolean}[v.type]
             setter([v.valueReference], [value])
 
     def start(self, stage: str = "step", name: str = "validate",
@@ -284,9 +319,10 @@ class FmuUnderTest:
         return [0.1 * (k + 1) for k in range(len(self.real_inputs))]
 
     def read_outputs(self, slave: Any) -> list[float]:
-        """Every Real, Integer and Boolean output, as floats."""
+        """Every Real, Integer, Enumeration and Boolean output, as floats."""
         row: list[float] = []
         for type_, getter in (("Real", slave.getReal), ("Integer", slave.getInteger),
+                              ("Enumeration", slave.getInteger),
                               ("Boolean", slave.getBoolean)):
             vrs = [v.valueReference for v in self.outputs if v.type == type_]
             if vrs:
@@ -296,8 +332,7 @@ class FmuUnderTest:
     @property
     def output_names(self) -> list[str]:
         """Names in the order of :meth:`read_outputs`."""
-        return [v.name for t in ("Real", "Integer", "Boolean") for v in self.outputs
-                if v.type == t]
+        return [v.name for t in _OUTPUT_TYPES for v in self.outputs if v.type == t]
 
     def run(self, slave: Any, k0: int, k1: int) -> list[list[float]]:
         """Steps k0..k1-1: at t_k set the inputs, read the outputs, step by h."""
@@ -630,20 +665,22 @@ def check_wrong_guid(fmu: FmuUnderTest) -> Check:
     return passed(name, f"NULL: {naming[-1]}")
 
 
-def plan(fmu: FmuUnderTest) -> list[tuple[str, Callable[[], Check]]]:
-    """The checks of one readable FMU after fmpy's validator, in order, not yet run."""
-    steps: list[tuple[str, Callable[[], Check]]] = [
-        ("declarations", lambda: check_declarations(fmu)),
-        ("state: get/set", lambda: check_state(fmu)),
-        ("state: serialize", lambda: check_serialized_state(fmu)),
-        ("reset", lambda: check_reset(fmu)),
-        ("bad call: wrong GUID", lambda: check_wrong_guid(fmu)),
+def plan(fmu: FmuUnderTest) -> list[tuple[str, str, Callable[[], Check]]]:
+    """The checks of one readable FMU after fmpy's validator, in order, not yet run:
+    (name, kind, check). The standard checks come first, so that an FMU that crashes
+    on a call the standard forbids has had its standard checks all the same."""
+    steps: list[tuple[str, str, Callable[[], Check]]] = [
+        ("state: get/set", STANDARD, lambda: check_state(fmu)),
+        ("state: serialize", STANDARD, lambda: check_serialized_state(fmu)),
+        ("reset", STANDARD, lambda: check_reset(fmu)),
+        ("declarations", CONTRACT, lambda: check_declarations(fmu)),
+        ("bad call: wrong GUID", CONTRACT, lambda: check_wrong_guid(fmu)),
     ]
     for case in bad_calls(fmu):
         if isinstance(case, Check):
-            steps.append((case.name, lambda c=case: c))
+            steps.append((case.name, CONTRACT, lambda c=case: c))
         else:
-            steps.append((case.name, lambda c=case: check_bad_call(fmu, c)))
+            steps.append((case.name, CONTRACT, lambda c=case: check_bad_call(fmu, c)))
     return steps
 
 
@@ -656,25 +693,28 @@ def _guarded(name: str, run: Callable[[], Check]) -> Check:
         return failed(name, f"{type(exc).__name__}: {text}")
 
 
-def iter_checks(path: Path, on_start: Callable[[str], None] = lambda name: None
-                ) -> Iterator[Check | str]:
-    """Run every check of one FMU in this process; yields the model name, then Checks.
+def iter_checks(path: Path, on_start: Callable[[str, str], None] = lambda name, kind: None
+                ) -> Iterator[Check | tuple[str, bool]]:
+    """Run every check of one FMU in this process; yields fmpy's check, then the model
+    name and whether it is a uvms-cosim FMU, then the other Checks.
 
-    ``on_start(name)`` is called before each check runs.
+    ``on_start(name, kind)`` is called before each check runs.
     """
-    on_start("fmpy validate")
+    on_start("fmpy validate", STANDARD)
     yield _guarded("fmpy validate", lambda: check_fmpy(path))
     with tempfile.TemporaryDirectory(prefix="uvms_validate_") as tmp:
-        on_start("load")
+        on_start("load", STANDARD)
         try:
             fmu = FmuUnderTest(path, Path(tmp))
         except Exception as exc:  # noqa: BLE001 - an unreadable FMU is one problem
             yield failed("load", f"cannot load the FMU: {' '.join(str(exc).split())}")
             return
-        yield fmu.model
-        for name, run in plan(fmu):
-            on_start(name)
-            yield _guarded(name, run)
+        yield fmu.model, fmu.component is not None
+        for name, kind, run in plan(fmu):
+            on_start(name, kind)
+            check = _guarded(name, run)
+            check.kind = kind
+            yield check
 
 
 # --------------------------------------------------------------------------- processes
@@ -686,9 +726,9 @@ def _child_main(path: Path) -> None:
         out.write(_MARK + json.dumps(item) + "\n")
         out.flush()
 
-    for item in iter_checks(path, lambda name: emit(start=name)):
-        if isinstance(item, str):
-            emit(model=item)
+    for item in iter_checks(path, lambda name, kind: emit(start=name, kind=kind)):
+        if isinstance(item, tuple):
+            emit(model=item[0], ours=item[1])
         else:
             emit(check=asdict(item))
     emit(done=True)
@@ -698,7 +738,8 @@ def _child_main(path: Path) -> None:
 
 
 def validate_fmu_file(path: Path, timeout: float = CHILD_TIMEOUT) -> FmuReport:
-    """Every check of one FMU, run in a child process; a crash is one more problem."""
+    """Every check of one FMU, run in a child process; a crash is one more problem (a
+    contract finding when a contract check of another tool's FMU crashed)."""
     path = Path(path)
     report = FmuReport(str(path), path.stem)
     cmd = [sys.executable, "-m", "uvms_cosim.fmi.validate", "--child", str(path)]
@@ -708,15 +749,15 @@ def validate_fmu_file(path: Path, timeout: float = CHILD_TIMEOUT) -> FmuReport:
     except subprocess.TimeoutExpired as exc:
         stdout = exc.stdout.decode() if isinstance(exc.stdout, bytes) else exc.stdout or ""
         stderr, code = "", None
-    current, finished = "start", False
+    current, kind, finished = "start", STANDARD, False
     for line in stdout.splitlines():
         if not line.startswith(_MARK):
             continue
         item = json.loads(line[len(_MARK):])
         if "start" in item:
-            current = item["start"]
+            current, kind = item["start"], item["kind"]
         elif "model" in item:
-            report.model = item["model"]
+            report.model, report.ours = item["model"], item["ours"]
         elif "check" in item:
             report.checks.append(Check(**item["check"]))
         elif "done" in item:
@@ -730,7 +771,9 @@ def validate_fmu_file(path: Path, timeout: float = CHILD_TIMEOUT) -> FmuReport:
     else:
         last = stderr.strip().splitlines()[-1] if stderr.strip() else "no message"
         why = f"exited with code {code} during check '{current}': {last}"
-    report.checks.append(failed("process", why))
+    crash = failed("process", why)
+    crash.kind = kind
+    report.checks.append(crash)
     return report
 
 
@@ -751,14 +794,26 @@ def exit_code(reports: Sequence[FmuReport]) -> int:
 
 
 # --------------------------------------------------------------------------- output
+CONTRACT_HEADING = ("contract: this project's rules beyond FMI 2.0 (problems for "
+                    "uvms-cosim FMUs, findings for other FMUs)")
+"""The line that opens the contract checks in a report's table."""
+
+
 def format_report(report: FmuReport) -> str:
-    """A table of one FMU's checks: check, result, detail (further problems below)."""
+    """A table of one FMU's checks: check, result, detail (further problems below); the
+    contract checks follow under :data:`CONTRACT_HEADING`."""
     name_w = max([len("check"), *(len(c.name) for c in report.checks)])
-    lines = [f"{report.model} ({report.fmu}): {report.problems} problem(s)",
-             f"  {'check':<{name_w}}  {'result':<7}  detail",
+    head = f"{report.model} ({report.fmu}): {report.problems} problem(s)"
+    if not report.ours:
+        head += f", {report.findings} contract finding(s)"
+    lines = [head, f"  {'check':<{name_w}}  {'result':<7}  detail",
              f"  {'-' * name_w}  {'-' * 7}  {'-' * 6}"]
+    kind = STANDARD
     for c in report.checks:
-        lines.append(f"  {c.name:<{name_w}}  {c.result:<7}  {c.detail}")
+        if c.kind != kind:
+            kind = c.kind
+            lines.append(f"  {CONTRACT_HEADING}" if kind == CONTRACT else "")
+        lines.append(f"  {c.name:<{name_w}}  {report.shown(c):<7}  {c.detail}")
         if len(c.problems) > 1:
             lines += [f"  {'':<{name_w}}  {'':<7}  - {p}" for p in c.problems]
     return "\n".join(lines)
@@ -766,12 +821,13 @@ def format_report(report: FmuReport) -> str:
 
 def summary_line(reports: Sequence[FmuReport]) -> str:
     """One line over every FMU."""
-    counts = {r: sum(c.result == r for rep in reports for c in rep.checks)
-              for r in (PASSED, FAILED, SKIPPED)}
+    counts = {r: sum(rep.shown(c) == r for rep in reports for c in rep.checks)
+              for r in (PASSED, FAILED, FINDING, SKIPPED)}
     total = sum(r.problems for r in reports)
     bad = sum(1 for r in reports if r.problems)
     return (f"{len(reports)} FMU(s): {counts[PASSED]} checks passed, {counts[FAILED]} failed, "
-            f"{counts[SKIPPED]} skipped; {total} problem(s) in {bad} FMU(s)")
+            f"{counts[FINDING]} contract findings, {counts[SKIPPED]} skipped; {total} "
+            f"problem(s) in {bad} FMU(s)")
 
 
 def resolve_fmus(items: Sequence[str], fmu_dir: Path,
