@@ -18,6 +18,11 @@
     ``DIR/OspSystemStructure.xml`` and the FMUs next to it, libcosim's own format
     (the same files zipped when DIR ends in ``.zip``).
 
+An Enumeration variable is an ``ssc:Enumeration`` connector naming its type, which
+``ssd:Enumerations`` defines with the FMU's items; its value in a parameter set is an
+``ssv:Enumeration`` holding the item's name. (OspSystemStructure.xml has no
+enumeration type: there the value is an Integer.)
+
 What SSP cannot say is left out: the scenario's ``record`` list (only as connectors)
 and its communication algorithm. libcosim's fixed-step algorithm exchanges values
 like the master's ``jacobi`` algorithm, whatever the scenario says (see
@@ -43,6 +48,7 @@ from ..cosim.scenario import (
     ModelInfo,
     System,
     Value,
+    VariableInfo,
     load_models,
     load_scenario,
     resolve,
@@ -66,9 +72,9 @@ OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
 SSD_NAME = "SystemStructure.ssd"
 OSP_NAME = "OspSystemStructure.xml"
 
-__all__ = ["NS", "Connector", "connectors", "export", "fmpy_parameter_set", "load_system",
-           "osp_system_structure", "resource_names", "system_structure", "unit_definitions",
-           "value_text", "write_osp", "write_ssp"]
+__all__ = ["NS", "Connector", "connectors", "enumerations", "export", "fmpy_parameter_set",
+           "load_system", "osp_system_structure", "resource_names", "system_structure",
+           "unit_definitions", "value_text", "write_osp", "write_ssp"]
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -79,7 +85,8 @@ def _q(prefix: str, tag: str) -> str:
 
 
 def value_text(kind: str, value: Value) -> str:
-    """A typed value as SSP/OSP writes it ("true", "3", shortest round-trip Real).
+    """A typed value as SSP/OSP writes it ("true", "3", shortest round-trip Real; an
+    Enumeration's number, which an SSP parameter set writes as its item's name instead).
 
     Raises
     ------
@@ -88,7 +95,7 @@ def value_text(kind: str, value: Value) -> str:
     """
     if kind == "Boolean":
         return "true" if value else "false"
-    if kind == "Integer":
+    if kind in ("Integer", "Enumeration"):
         return str(int(value))
     if kind == "Real":
         return repr(float(value))
@@ -104,12 +111,16 @@ def _float_text(x: float) -> str:
 # --------------------------------------------------------------------------- content
 @dataclass(frozen=True)
 class Connector:
-    """One ``ssd:Connector``: a variable of a component that the SSD names."""
+    """One ``ssd:Connector``: a variable of a component that the SSD names.
+
+    ``enumeration`` is an Enumeration's name in ``ssd:Enumerations``, else None.
+    """
 
     name: str
     kind: str
     type: str
     unit: str | None
+    enumeration: str | None = None
 
 
 def connectors(system: System) -> dict[str, list[Connector]]:
@@ -124,11 +135,48 @@ def connectors(system: System) -> dict[str, list[Connector]]:
         named[c.dst].add(c.dst_var)
     for inst, var in system.record:
         named[inst].add(var)
+    names = _enumeration_names(system, named)[0]
     out: dict[str, list[Connector]] = {}
     for inst, model in system.models.items():
-        out[inst] = [Connector(v.name, v.causality, v.type, v.unit)
+        out[inst] = [Connector(v.name, v.causality, v.type, v.unit, names.get((inst, v.name)))
                      for v in model.variables.values() if v.name in named[inst]]
     return out
+
+
+def enumerations(system: System) -> dict[str, tuple[tuple[str, int], ...]]:
+    """The ``ssd:Enumerations`` of the exported connectors: name -> (item, value) pairs.
+
+    An Enumeration keeps its declared type's name; another type of the same name with
+    other items (from another FMU) gets a numbered suffix.
+    """
+    named: dict[str, set[str]] = {inst: set() for inst in system.models}
+    for inst, cs in connectors(system).items():
+        named[inst].update(c.name for c in cs)
+    return _enumeration_names(system, named)[1]
+
+
+def _enumeration_names(system: System, named: Mapping[str, set[str]]
+                       ) -> tuple[dict[tuple[str, str], str], dict[str, tuple]]:
+    """((instance, variable) -> SSD enumeration name, SSD name -> items) of the
+    Enumeration variables in ``named``."""
+    names: dict[tuple[str, str], str] = {}
+    types: dict[str, tuple[tuple[str, int], ...]] = {}
+    for inst, model in system.models.items():
+        for v in model.variables.values():
+            if v.type != "Enumeration" or v.name not in named[inst]:
+                continue
+            base = v.declared_type or "Enumeration"
+            name, k = base, 2
+            while name in types and types[name] != v.items:
+                name, k = f"{base}-{k}", k + 1
+            types[name] = v.items
+            names[(inst, v.name)] = name
+    return names, types
+
+
+def _item_name(variable: VariableInfo, value: Value) -> str:
+    """The name of an Enumeration's item of number ``value``."""
+    return next(name for name, number in variable.items if number == value)
 
 
 def resource_names(system: System) -> dict[str, str]:
@@ -200,7 +248,10 @@ def system_structure(system: System, sources: Mapping[str, str] | None = None
     if scenario.description:
         sys_el.set("description", scenario.description)
     elements = etree.SubElement(sys_el, _q("ssd", "Elements"))
-    for inst, conns in connectors(system).items():
+    exported = connectors(system)
+    enumeration_of = {(inst, c.name): c.enumeration for inst, cs in exported.items()
+                      for c in cs if c.enumeration is not None}
+    for inst, conns in exported.items():
         comp = etree.SubElement(elements, _q("ssd", "Component"), name=inst,
                                 type="application/x-fmu-sharedlibrary", source=sources[inst])
         if conns:
@@ -210,6 +261,8 @@ def system_structure(system: System, sources: Mapping[str, str] | None = None
                 type_el = etree.SubElement(el, _q("ssc", c.type))
                 if c.type == "Real" and c.unit in units:
                     type_el.set("unit", c.unit)
+                if c.enumeration is not None:
+                    type_el.set("name", c.enumeration)
         values = system.values[inst]
         if values:
             model = system.models[inst]
@@ -222,6 +275,11 @@ def system_structure(system: System, sources: Mapping[str, str] | None = None
             for name in sorted(values, key=lambda n: model.variables[n].vr):
                 v = model.variables[name]
                 p = etree.SubElement(params, _q("ssv", "Parameter"), name=name)
+                if v.type == "Enumeration":
+                    etree.SubElement(p, _q("ssv", "Enumeration"),
+                                     value=_item_name(v, values[name]),
+                                     name=enumeration_of[(inst, name)])
+                    continue
                 value = etree.SubElement(p, _q("ssv", v.type),
                                          value=value_text(v.type, values[name]))
                 if v.type == "Real" and v.unit in units:
@@ -232,6 +290,13 @@ def system_structure(system: System, sources: Mapping[str, str] | None = None
             etree.SubElement(holder, _q("ssd", "Connection"), startElement=c.src,
                              startConnector=c.src_var, endElement=c.dst,
                              endConnector=c.dst_var)
+    types = enumerations(system)
+    if types:
+        holder = etree.SubElement(root, _q("ssd", "Enumerations"))
+        for name, items in types.items():
+            enumeration = etree.SubElement(holder, _q("ssc", "Enumeration"), name=name)
+            for item, number in items:
+                etree.SubElement(enumeration, _q("ssc", "Item"), name=item, value=str(number))
     if units:
         holder = etree.SubElement(root, _q("ssd", "Units"))
         for name, attrs in units.items():
@@ -286,7 +351,8 @@ def osp_system_structure(system: System, sources: Mapping[str, str] | None = Non
             for name in sorted(values, key=lambda n: model.variables[n].vr):
                 kind = model.variables[name].type
                 iv = sub(holder, "InitialValue", variable=name)
-                sub(iv, kind, value=value_text(kind, values[name]))
+                sub(iv, "Integer" if kind == "Enumeration" else kind,
+                    value=value_text(kind, values[name]))
     if system.connections:
         holder = sub(root, "Connections")
         for c in system.connections:
@@ -404,7 +470,8 @@ def fmpy_parameter_set(ssp_file: str | Path):
 
     fmpy's ``simulate_ssp`` reads the bindings but applies only the ParameterSet it
     is given, with names ``instance.variable``; pass this one to make it apply them.
-    Booleans become 1.0 / 0.0 because fmpy sets a Boolean to ``value != 0.0``.
+    Booleans become 1.0 / 0.0 because fmpy sets a Boolean to ``value != 0.0``, and an
+    Enumeration's item name its number (from the SSD's ``ssd:Enumerations``).
 
     Parameters
     ----------
@@ -416,6 +483,11 @@ def fmpy_parameter_set(ssp_file: str | Path):
     """
     from fmpy.ssp.ssd import Parameter, ParameterSet, find_components, read_ssd
 
+    with zipfile.ZipFile(ssp_file) as z:
+        root = etree.fromstring(z.read(SSD_NAME))
+    numbers = {(e.get("name"), item.get("name")): item.get("value")
+               for e in root.iterfind("ssd:Enumerations/ssc:Enumeration", NS)
+               for item in e.iterfind("ssc:Item", NS)}
     out = ParameterSet(name="bindings", parameters=[])
     for component in find_components(read_ssd(str(ssp_file)).system):
         for binding in component.parameterBindings:
@@ -424,6 +496,19 @@ def fmpy_parameter_set(ssp_file: str | Path):
                     value = p.value
                     if p.type == "Boolean":
                         value = 1.0 if value.strip() in ("true", "1") else 0.0
+                    if p.type == "Enumeration":
+                        value = numbers[(_enumeration_type(root, component.name, p.name),
+                                         value)]
                     out.parameters.append(Parameter(name=f"{component.name}.{p.name}",
                                                     type=p.type, value=value, unit=p.unit))
     return out
+
+
+def _enumeration_type(root, component: str, variable: str) -> str:
+    """The ``ssd:Enumerations`` name of a component's Enumeration connector."""
+    for el in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
+        if el.get("name") == component:
+            for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
+                if c.get("name") == variable:
+                    return c.find("ssc:Enumeration", NS).get("name")
+    raise ValueError(f"no Enumeration connector {component}.{variable} in the SSD")
