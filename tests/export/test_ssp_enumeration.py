@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -94,3 +96,14 @@ def test_osp_structure_writes_an_enumeration_value_as_its_number(archive, tmp_pa
     value = root.find(".//o:Simulator[@name='a']/o:InitialValues/"
                       "o:InitialValue[@variable='valve']/o:Integer", ns)
     assert value.get("value") == "1"
+
+
+def test_libcosim_runner_refuses_enumerations_with_one_line(archive, tmp_path):
+    done = subprocess.run([sys.executable, "-m", "uvms_cosim.export.libcosim_run", str(archive),
+                           "--out", str(tmp_path / "lc.csv")],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2
+    assert done.stderr == (f"libcosim_run: error: libcosim cannot load {archive}: it does not "
+                           "support FMI 2.0 Enumeration variables (a.valve, a.valve_state, "
+                           "b.valve, b.valve_state)\n")
+    assert not (tmp_path / "lc.csv").exists()

@@ -70,21 +70,35 @@ class LibcosimResult:
         return {c: self.data[:, j] for j, c in enumerate(self.columns)}
 
 
+def _structure(path: Path):
+    """The root element of the system structure of an .ssp, an .ssd, an OSP folder or
+    its XML."""
+    if path.suffix == ".ssp":
+        with zipfile.ZipFile(path) as zf:
+            return etree.fromstring(zf.read("SystemStructure.ssd"))
+    if path.is_dir():
+        ssd = path / "SystemStructure.ssd"
+        return etree.parse(str(ssd if ssd.is_file() else path / "OspSystemStructure.xml")
+                           ).getroot()
+    return etree.parse(str(path)).getroot()
+
+
+def enumeration_connectors(path: str | Path) -> list[str]:
+    """"instance.variable" of the SSD's Enumeration connectors, which libcosim's SSP
+    parser cannot read (it aborts the process)."""
+    root = _structure(Path(path))
+    return [f"{component.get('name')}.{connector.get('name')}"
+            for component in root.iter(f"{{{SSD_NS}}}Component")
+            for connector in component.iter(f"{{{SSD_NS}}}Connector")
+            if connector.find("{*}Enumeration") is not None]
+
+
 def experiment(path: str | Path) -> tuple[float, float | None, float | None]:
     """(start, stop, step) in s of an .ssp archive, an .ssd, an OSP folder or its XML.
 
     stop and step are None when the file does not give them.
     """
-    path = Path(path)
-    if path.suffix == ".ssp":
-        with zipfile.ZipFile(path) as zf:
-            root = etree.fromstring(zf.read("SystemStructure.ssd"))
-    elif path.is_dir():
-        ssd = path / "SystemStructure.ssd"
-        root = etree.parse(str(ssd if ssd.is_file() else path / "OspSystemStructure.xml"))
-        root = root.getroot()
-    else:
-        root = etree.parse(str(path)).getroot()
+    root = _structure(Path(path))
     if root.tag == f"{{{OSP_NS}}}OspSystemStructure":
         def number(tag: str) -> float | None:
             el = root.find(f"{{{OSP_NS}}}{tag}")
@@ -168,6 +182,10 @@ def run_libcosim(path: str | Path, record: Sequence[str] | None = None,
         raise ValueError(f"{path}: no stop time or step size; pass stop (and write the "
                          "file with export-ssp)")
     n = round((stop - start) / step)
+    enumerations = enumeration_connectors(path)
+    if enumerations:
+        raise RuntimeError(f"libcosim cannot load {path}: it does not support FMI 2.0 "
+                           f"Enumeration variables ({', '.join(enumerations)})")
     try:
         if path.suffix == ".ssp" or (path / "SystemStructure.ssd").is_file():
             execution = CosimExecution.from_ssp_file(str(path))
