@@ -228,6 +228,9 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
             partial = True
             print(f"uvms-cosim: {label}: run failed at t = {m['partial']['time']:.6g} s, "
                   f"results are partial: {m['partial']['reason']}", file=sys.stderr)
+        if m.get("stopped_early"):
+            print(f"uvms-cosim: {label}: stopped early: {m['stopped_early']['reason']}",
+                  file=sys.stderr)
     return EXIT_FAILED if partial else 0
 
 

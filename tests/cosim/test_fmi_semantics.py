@@ -132,6 +132,19 @@ def test_cli_run_that_an_fmu_ends_exits_0_with_stopped_early(tmp_path, tank_fmu)
     assert rows[-1].tolist() == [end, 1.0, 34.0, 2.0, 1.0]
 
 
+@pytest.mark.fmi
+def test_cli_compare_names_the_run_that_an_fmu_ended(tmp_path, tank_fmu):
+    path = _tank_scenario(tmp_path, tank_fmu, ONE_TANK, name="one")
+    done = cli("compare", path, path, "--out", tmp_path / "cmp", "--no-figures", "--quiet")
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((tmp_path / "cmp" / "metrics.json").read_text())["metrics"]
+    assert list(metrics) == ["one", "one-2"]
+    lines = done.stderr.splitlines()
+    for label in metrics:
+        reason = metrics[label]["stopped_early"]["reason"]
+        assert f"uvms-cosim: {label}: stopped early: {reason}" in lines
+
+
 # --------------------------------------------------------------------------- enumerations
 @pytest.mark.fmi
 def test_enumeration_is_read_with_its_items_and_connects_to_an_enumeration(tmp_path,

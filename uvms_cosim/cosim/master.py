@@ -5,7 +5,7 @@ only this project's: it knows nothing of the physics.
 
 Time grid
     t_k = start + k h for k = 0..n (never accumulated), with n + 1 recorded rows;
-    the last row is t = stop.
+    the last row is t = stop, unless an FMU ends its model earlier (see :func:`run`).
 
 Gauss-Seidel (default)
     At each communication point the components are visited in a topological order
