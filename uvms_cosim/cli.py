@@ -68,6 +68,19 @@ def _report_partial(name: str, result: RunResult) -> None:
               f"results are partial: {result.partial['reason']}", file=sys.stderr)
 
 
+def _report_stopped(name: str, result: RunResult) -> None:
+    if result.stopped_early:
+        print(f"uvms-cosim: {name}: stopped early: {result.stopped_early['reason']}",
+              file=sys.stderr)
+
+
+def _warn_unconnected(prepared: Prepared) -> None:
+    text = prepared.system.unconnected_text()
+    if text:
+        print(f"uvms-cosim: warning: {prepared.system.scenario.name}: {text} (--strict "
+              "makes this an error)", file=sys.stderr)
+
+
 def _write_run(folder: Path, prepared: Prepared, result: RunResult, metrics: dict,
                figures: bool) -> None:
     write_csv(folder / "results.csv", result)
@@ -87,10 +100,14 @@ def _curves(prepared: Prepared, result: RunResult) -> Curves:
 def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_process: bool,
                 algorithm: str | None, fmu_dir: Path, figures: bool = True,
                 progress: bool = True, stop: float | None = None,
-                step: float | None = None, redraw: bool | None = None) -> int:
+                step: float | None = None, redraw: bool | None = None,
+                strict: bool = False) -> int:
     """``uvms-cosim run``: one scenario into ``out`` (default results/<stem>)."""
     prepared = prepare(scenario, overrides, in_process, algorithm, fmu_dir, stop=stop,
-                       step=step)
+                       step=step, strict=strict)
+    # redraw: a child of compare, which reports the warnings and failures itself.
+    if not redraw:
+        _warn_unconnected(prepared)
     result = _execute(prepared, progress, redraw)
     out = Path(out) if out is not None else Path("results") / Path(scenario).stem
     metrics = run_metrics(prepared, result, overrides)
@@ -103,7 +120,9 @@ def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_pr
         raise
     print(metrics_table([(prepared.system.scenario.name, metrics)]))
     print(f"\nwritten to {out}")
-    _report_partial(prepared.system.scenario.name, result)
+    if not redraw:
+        _report_partial(prepared.system.scenario.name, result)
+        _report_stopped(prepared.system.scenario.name, result)
     return EXIT_FAILED if result.partial else 0
 
 
@@ -200,7 +219,7 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
                     in_process: bool, algorithm: str | None, fmu_dir: Path,
                     figures: bool = True, progress: bool = True,
                     workers: int | None = None, stop: float | None = None,
-                    step: float | None = None) -> int:
+                    step: float | None = None, strict: bool = False) -> int:
     """``uvms-cosim compare``: several scenarios, overlaid figures and one metrics table.
 
     Every scenario is checked first, so that a bad one stops the comparison before
@@ -209,8 +228,10 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
     FMUs that embed Python share their host's interpreter, so a fresh process per
     run keeps one run's module state out of the next.
     """
-    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir, stop=stop, step=step)
-                for s in scenarios]
+    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir, stop=stop, step=step,
+                        strict=strict) for s in scenarios]
+    for p in prepared:
+        _warn_unconnected(p)
     labels: list[str] = []
     for p in prepared:
         label, k = p.system.scenario.name, 2
@@ -259,6 +280,9 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
             partial = True
             print(f"uvms-cosim: {label}: run failed at t = {m['partial']['time']:.6g} s, "
                   f"results are partial: {m['partial']['reason']}", file=sys.stderr)
+        if m.get("stopped_early"):
+            print(f"uvms-cosim: {label}: stopped early: {m['stopped_early']['reason']}",
+                  file=sys.stderr)
     return EXIT_FAILED if partial else 0
 
 
@@ -328,6 +352,10 @@ def _parser() -> argparse.ArgumentParser:
         _experiment_options(p)
         p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--strict", action="store_true",
+                       help="refuse (exit 2) unconnected inputs and instances without any "
+                            "connection, which are otherwise a warning (as strict = true "
+                            "in the scenario's [experiment])")
 
     p = sub.add_parser("run", help="run one scenario",
                        description="Run one scenario; writes results.csv, metrics.json "
@@ -377,10 +405,13 @@ def _parser() -> argparse.ArgumentParser:
 def _validate_parser(sub) -> None:
     p = sub.add_parser(
         "validate", help="check FMUs; the exit code is the number of problems",
-        description="Check FMUs: fmpy's validator, the declaration table (built-in FMUs), "
-                    "FMU state save/restore and serialization, fmi2Reset, and calls the "
-                    "standard forbids (each must return fmi2Error and log why). Each FMU "
-                    "is checked in its own process, so a crash is reported as a problem.",
+        description="Check FMUs against FMI 2.0: fmpy's validator, FMU state save/restore "
+                    "and serialization, fmi2Reset; then against this project's contract: "
+                    "the declaration table (built-in FMUs) and calls the standard forbids "
+                    "(each must return fmi2Error and log why). A failed contract check is a "
+                    "problem of a uvms-cosim FMU and a 'contract' finding, not counted, of "
+                    "any other FMU. Each FMU is checked in its own process, so a crash is "
+                    "reported as a problem.",
         epilog="Exit code: the total number of problems, capped at 125 (0: all passed); "
                "2 for an FMU argument that does not exist.")
     p.add_argument("fmus", nargs="*", metavar="FMU",
@@ -534,11 +565,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return compare_command(args.scenarios, args.out, args.overrides,
                                    args.in_process, args.algorithm, args.fmu_dir,
                                    not args.no_figures, not args.quiet, args.jobs,
-                                   args.stop, args.step)
+                                   args.stop, args.step, args.strict)
         common = dict(overrides=args.overrides, in_process=args.in_process,
                       algorithm=args.algorithm, fmu_dir=args.fmu_dir,
                       figures=not args.no_figures, progress=not args.quiet,
-                      stop=args.stop, step=args.step)
+                      stop=args.stop, step=args.step, strict=args.strict)
         return run_command(args.scenario, args.out, **common,
                            redraw=True if args.redraw_progress else None)
     except (ScenarioError, CommandError) as exc:

@@ -45,11 +45,12 @@ def build_missing(names: Sequence[str], fmu_dir: Path) -> None:
 def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process: bool = False,
             algorithm: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
             build: bool = True, stop: float | None = None,
-            step: float | None = None) -> Prepared:
+            step: float | None = None, strict: bool = False) -> Prepared:
     """Load and check a scenario against its FMUs (or the declarations, in process).
 
     ``build`` builds missing built-in FMUs into ``fmu_dir``; ``stop`` and ``step``
-    replace the scenario's (``--stop``, ``--step``).
+    replace the scenario's (``--stop``, ``--step``); ``strict`` refuses unconnected
+    inputs (see :func:`~uvms_cosim.cosim.scenario.resolve`).
 
     Raises
     ------
@@ -63,7 +64,7 @@ def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process
         models = builtin_models(scenario)
     else:
         models = load_models(scenario, fmu_dir, build_missing if build else None)
-    system = resolve(scenario, models, overrides)
+    system = resolve(scenario, models, overrides, strict)
     try:
         exchange_order(system.models, system.connections)
     except AlgebraicLoopError as exc:
