@@ -16,9 +16,26 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from .cosim.master import InitializationError, RunResult
-from .cosim.output import Staging, read_csv, write_csv, write_json
-from .cosim.scenario import ALGORITHMS, ScenarioError
-from .cosim.service import DEFAULT_FMU_DIR, Prepared, build_missing, execute, prepare
+from .cosim.output import (
+    OutputError,
+    Staging,
+    check_target,
+    claim_folder,
+    read_csv,
+    write_csv,
+    write_json,
+    write_manifest,
+)
+from .cosim.scenario import ALGORITHMS, ScenarioError, load_scenario
+from .cosim.service import (
+    DEFAULT_FMU_DIR,
+    Prepared,
+    builtin_fmus,
+    execute,
+    prepare,
+    ready_fmus,
+)
+from .fmi.stale import FmuDirError, check_fmu_dir
 from .studies.figures import Curves, write_figures
 from .studies.metrics import metrics_table
 from .studies.run_metrics import pulse_of, run_metrics
@@ -36,17 +53,21 @@ def build_command(out: Path) -> int:
     """``uvms-cosim build``: build every built-in FMU into ``out``."""
     from .fmi.build import build_fmus
 
+    check_fmu_dir(out, create=Path(out) == DEFAULT_FMU_DIR, option="--out")
     for path in build_fmus(Path(out)):
         print(path)
     return 0
 
 
-def validate_command(fmus: Sequence[str], fmu_dir: Path) -> int:
+def validate_command(fmus: Sequence[str], fmu_dir: Path, rebuild: bool = True) -> int:
     """``uvms-cosim validate``: check FMUs; returns the number of problems (at most 125)."""
     from .fmi import validate
+    from .fmi.declarations import COMPONENTS
 
+    ready_fmus([f for f in fmus or COMPONENTS if f in COMPONENTS and not Path(f).exists()],
+               fmu_dir, rebuild)
     try:
-        paths = validate.resolve_fmus(fmus, fmu_dir, build_missing)
+        paths = validate.resolve_fmus(fmus, fmu_dir)
     except FileNotFoundError as exc:
         raise CommandError(str(exc)) from None
     reports = validate.validate_fmus(paths, lambda text: print(text, file=sys.stderr))
@@ -80,19 +101,20 @@ def _curves(prepared: Prepared, result: RunResult) -> Curves:
 
 def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_process: bool,
                 algorithm: str | None, fmu_dir: Path, figures: bool = True,
-                progress: bool = True) -> int:
-    """``uvms-cosim run``: one scenario into ``out`` (default results/<stem>)."""
-    prepared = prepare(scenario, overrides, in_process, algorithm, fmu_dir)
-    result = _execute(prepared, progress)
+                progress: bool = True, force: bool = False, rebuild: bool = True,
+                command: Sequence[str] = ("uvms-cosim", "run")) -> int:
+    """``uvms-cosim run``: one scenario into ``out`` (default results/<stem>).
+
+    ``force`` allows replacing an ``out`` that is not a results folder; ``command``
+    is recorded in the folder's manifest.
+    """
     out = Path(out) if out is not None else Path("results") / Path(scenario).stem
+    check_target(out, force=force)  # before running, so that no run is wasted
+    prepared = prepare(scenario, overrides, in_process, algorithm, fmu_dir, rebuild=rebuild)
+    result = _execute(prepared, progress)
     metrics = run_metrics(prepared, result, overrides)
-    staging = Staging(out)
-    try:
+    with Staging(out, command, force=force) as staging:
         _write_run(staging.path, prepared, result, metrics, figures)
-        staging.commit()
-    except BaseException:
-        staging.discard()
-        raise
     print(metrics_table([(prepared.system.scenario.name, metrics)]))
     print(f"\nwritten to {out}")
     _report_partial(prepared.system.scenario.name, result)
@@ -108,8 +130,9 @@ def _execute(prepared: Prepared, progress: bool) -> RunResult:
 
 def _child_command(scenario: str, out: Path, overrides: Sequence[str], in_process: bool,
                    algorithm: str | None, fmu_dir: Path) -> list[str]:
+    # --no-rebuild: the FMUs are fresh, and parallel runs must not rebuild them.
     cmd = [sys.executable, "-m", "uvms_cosim", "run", scenario, "--out", str(out),
-           "--quiet", "--no-figures", "--fmu-dir", str(fmu_dir)]
+           "--quiet", "--no-figures", "--fmu-dir", str(fmu_dir), "--no-rebuild"]
     for text in overrides:
         cmd += ["--set", text]
     if in_process:
@@ -153,7 +176,8 @@ def _run_children(commands: Sequence[list[str]], labels: Sequence[str], workers:
 def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Sequence[str],
                     in_process: bool, algorithm: str | None, fmu_dir: Path,
                     figures: bool = True, progress: bool = True,
-                    workers: int | None = None) -> int:
+                    workers: int | None = None, force: bool = False, rebuild: bool = True,
+                    command: Sequence[str] = ("uvms-cosim", "compare")) -> int:
     """``uvms-cosim compare``: several scenarios, overlaid figures and one metrics table.
 
     Every scenario is checked first, so that a bad one stops the comparison before
@@ -162,16 +186,17 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
     FMUs that embed Python share their host's interpreter, so a fresh process per
     run keeps one run's module state out of the next.
     """
-    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir) for s in scenarios]
+    out = Path(out) if out is not None else Path("results") / "compare"
+    check_target(out, force=force)
+    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir, rebuild=rebuild)
+                for s in scenarios]
     labels: list[str] = []
     for p in prepared:
         label, k = p.system.scenario.name, 2
         while label in labels:
             label, k = f"{p.system.scenario.name}-{k}", k + 1
         labels.append(label)
-    out = Path(out) if out is not None else Path("results") / "compare"
-    staging = Staging(out)
-    try:
+    with Staging(out, command, force=force) as staging:
         commands = [_child_command(s, staging.path / label, overrides, in_process, algorithm,
                                    fmu_dir) for s, label in zip(scenarios, labels)]
         workers = max(1, min(len(commands), workers or 1))
@@ -195,13 +220,9 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
         table = metrics_table(list(zip(labels, metrics)))
         (staging.path / "metrics.md").write_text(table + "\n", encoding="utf-8")
         write_json(staging.path / "metrics.json", {"scenarios": labels,
-                                              "metrics": dict(zip(labels, metrics))})
+                                                   "metrics": dict(zip(labels, metrics))})
         if figures:
             write_figures(staging.path, [c for c in curves if len(c.time)])
-        staging.commit()
-    except BaseException:
-        staging.discard()
-        raise
     print(table)
     print(f"\nwritten to {out}")
     partial = False
@@ -222,8 +243,16 @@ def _set_option(p: argparse.ArgumentParser) -> None:
 
 def _fmu_dir_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, metavar="DIR",
-                   help="folder of the built-in FMUs, built there when missing "
-                        "(default: build/fmus)")
+                   help="folder of the built-in FMUs, built there when missing and "
+                        "rebuilt when stale (default: build/fmus)")
+    p.add_argument("--no-rebuild", action="store_true",
+                   help="refuse (exit 2) a built-in FMU built from other sources than this "
+                        "checkout instead of rebuilding it")
+
+
+def _force_option(p: argparse.ArgumentParser, what: str = "a file or a folder") -> None:
+    p.add_argument("--force", action="store_true",
+                   help=f"allow --out to replace {what} that uvms-cosim did not write")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -240,6 +269,7 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--algorithm", choices=ALGORITHMS,
                        help="communication algorithm (default: the scenario's)")
         _fmu_dir_option(p)
+        _force_option(p)
         p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -300,22 +330,27 @@ def _export_ssp_parser(sub) -> None:
                    help="write OspSystemStructure.xml and the FMUs into the folder --out")
     _set_option(p)
     _fmu_dir_option(p)
+    _force_option(p)
 
 
 def export_ssp_command(scenario: str, out: Path, osp: bool, overrides: Sequence[str],
-                       fmu_dir: Path) -> int:
+                       fmu_dir: Path, force: bool = False, rebuild: bool = True,
+                       command: Sequence[str] = ("uvms-cosim", "export-ssp")) -> int:
     """``uvms-cosim export-ssp``: the scenario as an SSP archive or an OSP folder."""
     from .export.ssp import export
 
     out = Path(out)
     if not osp and out.suffix != ".ssp":
         raise CommandError(f"--out {out}: expected a file name ending in .ssp")
+    kind = "folder" if osp and out.suffix != ".zip" else "file"
+    check_target(out, kind=kind, force=force)
+    ready_fmus(builtin_fmus(load_scenario(scenario)), fmu_dir, rebuild)
     try:
-        written = export(scenario, out, osp=osp, overrides=overrides, fmu_dir=fmu_dir,
-                         build=build_missing)
+        with Staging(out, command, kind=kind, force=force) as staging:
+            export(scenario, staging.path, osp=osp, overrides=overrides, fmu_dir=fmu_dir)
     except OSError as exc:
         raise CommandError(str(exc)) from None
-    print(written)
+    print(out)
     return 0
 
 
@@ -338,13 +373,15 @@ def _sweep_parser(sub) -> None:
                    help="continue the sweep in DIR; finished cases are not run again")
     p.add_argument("--retry-failed", action="store_true",
                    help="with --resume, run the failed cases again as well")
+    _force_option(p, "a sweep, a file or a folder")
     _fmu_dir_option(p)
     p.add_argument("--tls-ca-file", default=None, help="CA certificate of a TLS cluster")
     p.add_argument("--tls-cert", default=None, help="this client's TLS certificate")
     p.add_argument("--tls-key", default=None, help="this client's TLS private key")
 
 
-def sweep_command(args: argparse.Namespace) -> int:
+def sweep_command(args: argparse.Namespace, command: Sequence[str] = ("uvms-cosim", "sweep")
+                  ) -> int:
     """``uvms-cosim sweep``; returns the exit code.
 
     0 when every case finished without error, 1 when some cases failed, 2 for a bad
@@ -352,6 +389,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     when interrupted.
     """
     from .studies.sweep import (
+        STORE_NAME,
         SweepError,
         SweepInterruptedError,
         load_sweep,
@@ -369,11 +407,18 @@ def sweep_command(args: argparse.Namespace) -> int:
     try:
         security = tls_security(args.tls_ca_file, args.tls_cert, args.tls_key)
         spec = load_sweep(args.sweep)
-        out = args.out or Path("results") / f"sweep-{spec.name}"
+        out = Path(args.out or Path("results") / f"sweep-{spec.name}")
+        if (out / STORE_NAME).exists() and not (args.resume or args.force):
+            raise OutputError(f"--out {out}: already holds a sweep; continue it with "
+                              "--resume, choose another --out, or add --force to replace it")
+        ours = claim_folder(out, command, force=args.force, keep=args.resume)
         outcome = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                             security=security, resume=args.resume,
-                            retry_failed=args.retry_failed, fmu_dir=args.fmu_dir)
-    except (SweepError, StoreError, ValueError) as exc:
+                            retry_failed=args.retry_failed, fmu_dir=args.fmu_dir,
+                            rebuild=not args.no_rebuild)
+        if ours:
+            write_manifest(out, command)
+    except (SweepError, StoreError, ValueError, OutputError, FmuDirError) as exc:
         print(f"uvms-cosim sweep: {exc}", file=sys.stderr)
         return 2
     except SweepInterruptedError as exc:
@@ -396,24 +441,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``uvms-cosim``; returns the exit code."""
     args = _parser().parse_args(argv)
     try:
+        # The command as typed, recorded in the manifest of what it writes.
+        command = ["uvms-cosim", *(sys.argv[1:] if argv is None else map(str, argv))]
         if args.command == "build":
             return build_command(args.out)
         if args.command == "validate":
-            return validate_command(args.fmus, args.fmu_dir)
+            return validate_command(args.fmus, args.fmu_dir, not args.no_rebuild)
         if args.command == "export-ssp":
             return export_ssp_command(args.scenario, args.out, args.osp, args.overrides,
-                                      args.fmu_dir)
+                                      args.fmu_dir, args.force, not args.no_rebuild, command)
         if args.command == "sweep":
-            return sweep_command(args)
+            return sweep_command(args, command)
         if args.command == "compare":
             return compare_command(args.scenarios, args.out, args.overrides,
                                    args.in_process, args.algorithm, args.fmu_dir,
-                                   not args.no_figures, not args.quiet, args.jobs)
+                                   not args.no_figures, not args.quiet, args.jobs,
+                                   args.force, not args.no_rebuild, command)
         common = dict(overrides=args.overrides, in_process=args.in_process,
                       algorithm=args.algorithm, fmu_dir=args.fmu_dir,
-                      figures=not args.no_figures, progress=not args.quiet)
+                      figures=not args.no_figures, progress=not args.quiet,
+                      force=args.force, rebuild=not args.no_rebuild, command=command)
         return run_command(args.scenario, args.out, **common)
-    except (ScenarioError, CommandError) as exc:
+    except (ScenarioError, CommandError, OutputError, FmuDirError) as exc:
         print(f"uvms-cosim: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

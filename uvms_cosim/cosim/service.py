@@ -5,17 +5,17 @@ The command line and the sweeps both go through :func:`prepare` and :func:`execu
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..fmi.stale import check_fmu_dir, ensure_fmus
 from .master import AlgebraicLoopError, RunResult, exchange_order, run
 from .progress import Progress
-from .scenario import ScenarioError, System, load_models, load_scenario, resolve
+from .scenario import Scenario, ScenarioError, System, load_models, load_scenario, resolve
 
 DEFAULT_FMU_DIR = Path("build/fmus")
-"""Where the built-in FMUs are looked for, and built when missing."""
+"""Where the built-in FMUs are looked for, and built when missing or stale."""
 
 
 @dataclass
@@ -27,25 +27,40 @@ class Prepared:
     in_process: bool
 
 
-def build_missing(names: Sequence[str], fmu_dir: Path) -> None:
-    """Build the built-in FMUs ``names`` into ``fmu_dir``, saying so on stderr."""
-    from ..fmi.build import build_fmus
+def ready_fmus(names: Iterable[str], fmu_dir: Path, rebuild: bool = True) -> None:
+    """Make the built-in FMUs ``names`` ready in ``fmu_dir``: built if missing, rebuilt if stale.
 
-    print(f"building {', '.join(names)} into {fmu_dir}", file=sys.stderr)
-    build_fmus(Path(fmu_dir), list(names))
+    The default folder is created with its parents; another one must be a folder or
+    a new folder in an existing one. ``rebuild=False`` refuses stale FMUs instead.
+
+    Raises
+    ------
+    FmuDirError
+        For an unusable ``fmu_dir``, or a stale FMU with ``rebuild=False``.
+    """
+    check_fmu_dir(fmu_dir, create=Path(fmu_dir) == DEFAULT_FMU_DIR)
+    ensure_fmus(names, fmu_dir, rebuild=rebuild)
+
+
+def builtin_fmus(scenario: Scenario) -> list[str]:
+    """The built-in FMU names a scenario's components use, sorted."""
+    return sorted({s.builtin for s in scenario.components.values() if s.builtin is not None})
 
 
 def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process: bool = False,
             algorithm: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
-            build: bool = True) -> Prepared:
+            build: bool = True, rebuild: bool = True) -> Prepared:
     """Load and check a scenario against its FMUs (or the declarations, in process).
 
-    ``build`` builds missing built-in FMUs into ``fmu_dir``.
+    ``build`` builds missing built-in FMUs into ``fmu_dir`` and rebuilds stale ones
+    (``rebuild=False``: a stale FMU is an error), see :func:`ready_fmus`.
 
     Raises
     ------
     ScenarioError
         For any problem with the scenario, its FMUs or the overrides.
+    FmuDirError
+        For an unusable ``fmu_dir``, or a stale FMU with ``rebuild=False``.
     """
     scenario = load_scenario(scenario_file)
     if in_process:
@@ -53,7 +68,9 @@ def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process
 
         models = builtin_models(scenario)
     else:
-        models = load_models(scenario, fmu_dir, build_missing if build else None)
+        if build:
+            ready_fmus(builtin_fmus(scenario), fmu_dir, rebuild)
+        models = load_models(scenario, fmu_dir)
     system = resolve(scenario, models, overrides)
     try:
         exchange_order(system.models, system.connections)

@@ -39,6 +39,7 @@ from pathlib import Path
 from lxml import etree
 
 from .. import __version__
+from ..cosim.output import ZIP_COMMENT
 from ..cosim.scenario import (
     ModelInfo,
     System,
@@ -306,6 +307,7 @@ def _write_zip(target: Path, files: Mapping[str, bytes]) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(target.name + ".part")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.comment = ZIP_COMMENT  # how a later export knows it may replace the file
         for name, data in files.items():
             info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED

@@ -9,7 +9,8 @@ For each FMU of ``declarations.COMPONENTS``:
 3. unzip, rewrite modelDescription.xml from the declaration table
    (``uvms_cosim.fmi.model_description.finalize``), install the FMI guard layer when
    ``uvms_cosim.fmi.guard`` exists (:func:`install_guard`), and zip again
-   deterministically (sorted entries, fixed time stamps).
+   deterministically (sorted entries, fixed time stamps), with a record of what the
+   FMU was built from (:data:`BUILD_RECORD`, :func:`source_digest`).
 
 The FMUs need, at run time, a Python with numpy; not uvms_cosim.
 """
@@ -17,12 +18,14 @@ The FMUs need, at run time, a Python with numpy; not uvms_cosim.
 from __future__ import annotations
 
 import ast
+import hashlib
+import json
 import shutil
 import subprocess
 import sys
 import tempfile
 import zipfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 from .declarations import COMPONENTS, Component
@@ -206,8 +209,8 @@ def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = Tr
         guid = _guid(xml)
         # The FMI guard hook: the only place where the unzipped FMU is modified after
         # the model description is final and before it is zipped again.
-        if guard:
-            install_guard(unzipped, component, guid)
+        guarded = guard and install_guard(unzipped, component, guid)
+        _write_record(unzipped, name, {"guard": guarded})
         target = out_dir / f"{name}.fmu"
         _zip_dir(unzipped, target)
     return target
@@ -266,3 +269,72 @@ def _build_in_subprocess(out_dir: Path, names: list[str], guard: bool) -> list[P
     if done.returncode != 0:
         raise RuntimeError(f"building {names} failed:\n{done.stderr.strip()}")
     return [out_dir / f"{name}.fmu" for name in names]
+
+
+# --------------------------------------------------------------------------- build digest
+BUILD_RECORD = "resources/uvms_cosim_build.json"
+"""The file inside each built FMU that records what it was built from."""
+
+GENERATOR_SOURCES = ("fmi/build.py", "fmi/model_description.py")
+"""Modules that shape an FMU without being embedded in it."""
+
+
+def _environment() -> dict[str, object]:
+    """The builder's Python, which the FMU's compiled layer links and points at."""
+    import sysconfig
+    from importlib.metadata import version
+
+    paths = sysconfig.get_paths()
+    return {"python": sys.version, "prefix": sys.base_prefix,
+            "site": sorted({paths["purelib"], paths["platlib"]}),
+            "pythonfmu": version("pythonfmu")}
+
+
+def source_digest(name: str, options: Mapping[str, object]) -> str | None:
+    """SHA-256 of everything FMU ``name`` built with ``options`` embeds or depends on.
+
+    The slave module, the embedded package modules, the declaration table, the
+    modules that generate the FMU, the guard's sources (when ``options["guard"]``),
+    the build options and the builder's Python. None when this installation has no
+    slave module for ``name`` (it cannot build the FMU, so nothing can be stale).
+    """
+    slave = slave_module(name)
+    if not slave.is_file():
+        return None
+    digest = hashlib.sha256()
+
+    def add(label: str, data: bytes) -> None:
+        digest.update(f"{label}\0{len(data)}\0".encode())
+        digest.update(data)
+
+    add("name", name.encode())
+    add("options", json.dumps(dict(options), sort_keys=True).encode())
+    add("environment", json.dumps(_environment(), sort_keys=True).encode())
+    add("declarations", repr(COMPONENTS[name]).encode())
+    add(f"fmus/{name}/{slave.name}", slave.read_bytes())
+    for rel in sorted({*embedded_modules(), *GENERATOR_SOURCES}):
+        add(f"uvms_cosim/{rel}", (PACKAGE_DIR / rel).read_bytes())
+    guard_dir = PACKAGE_DIR / "fmi" / "guard"
+    if options.get("guard"):
+        for path in sorted(guard_dir.glob("*")):
+            if path.suffix in (".py", ".c", ".h"):
+                add(f"guard/{path.name}", path.read_bytes())
+    return digest.hexdigest()
+
+
+def recorded_build(fmu: str | Path) -> dict | None:
+    """The build record of a built FMU file, or None if it has none (or is unreadable)."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            data = json.loads(zf.read(BUILD_RECORD).decode("utf-8"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    return data if isinstance(data, dict) and isinstance(data.get("options"), dict) else None
+
+
+def _write_record(unzipped: Path, name: str, options: Mapping[str, object]) -> None:
+    record = {"model": name, "options": dict(options),
+              "digest": source_digest(name, options)}
+    path = unzipped / BUILD_RECORD
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=2, sort_keys=True) + "\n", encoding="utf-8")

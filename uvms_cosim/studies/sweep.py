@@ -891,26 +891,29 @@ class SweepOutcome:
     outputs: list[Path] = field(default_factory=list)
 
 
-def builtin_fmus(spec: SweepSpec, fmu_dir: str | Path) -> dict[str, bytes]:
-    """The bytes of the built-in FMUs the sweep's scenarios use; missing ones are built."""
-    from ..fmi.build import build_fmus
+def builtin_fmus(spec: SweepSpec, fmu_dir: str | Path, rebuild: bool = True
+                 ) -> dict[str, bytes]:
+    """The bytes of the built-in FMUs the sweep's scenarios use.
+
+    Missing ones are built, stale ones rebuilt (or refused with ``rebuild=False``),
+    see :func:`uvms_cosim.cosim.service.ready_fmus`.
+    """
+    from ..cosim.service import ready_fmus
 
     fmu_dir = Path(fmu_dir)
     names: set[str] = set()
     for entry in spec.scenarios:
         names |= {s.builtin for s in load_scenario(entry.path).components.values()
                   if isinstance(s, ComponentSpec) and s.builtin}
-    missing = sorted(n for n in names if not (fmu_dir / f"{n}.fmu").is_file())
-    if missing:
-        print(f"building {', '.join(missing)} into {fmu_dir}", file=sys.stderr)
-        build_fmus(fmu_dir, missing)
+    ready_fmus(names, fmu_dir, rebuild)
     return {n: (fmu_dir / f"{n}.fmu").read_bytes() for n in sorted(names)}
 
 
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None,
               scheduler: str | None = None, security=None, resume: bool = False,
               retry_failed: bool = False, fmu_dir: str | Path = "build/fmus",
-              client=None, progress_stream="stderr", report: bool = True) -> SweepOutcome:
+              rebuild: bool = True, client=None, progress_stream="stderr",
+              report: bool = True) -> SweepOutcome:
     """Run every unfinished case of a sweep on Dask and record each result at once.
 
     Parameters
@@ -923,6 +926,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
     resume : continue the store in ``out_dir``: finished cases are not run again.
     retry_failed : with ``resume``, run the failed cases again too.
     fmu_dir : folder of the client's built-in FMUs (built there when missing).
+    rebuild : rebuild stale built-in FMUs; False makes a stale one an error.
     client : an existing ``distributed.Client`` to use instead (not closed).
     progress_stream : where the progress bar goes ("stderr": sys.stderr); None for none.
     report : write the CSV, summaries, plots and worst cases at the end.
@@ -959,7 +963,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
                        sum(1 for v in status.values() if v == "failed"), progress_stream)
         ran = 0
         if todo:
-            shipment = shipment_type()(builtin_fmus(spec, fmu_dir))
+            shipment = shipment_type()(builtin_fmus(spec, fmu_dir, rebuild))
             with contextlib.ExitStack() as stack:
                 if client is None:
                     client = stack.enter_context(dask_client(workers, scheduler, security))

@@ -1,0 +1,108 @@
+"""Keep the built-in FMUs in step with the checkout: build missing, rebuild stale.
+
+Every FMU the tool builds records what it was built from
+(:data:`~uvms_cosim.fmi.build.BUILD_RECORD`: a digest of its sources, the
+declaration table, the guard, the build options and the builder's Python). An FMU
+whose record differs from the checkout, or has none, is stale: running it would
+silently simulate other code than the checkout's.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from .build import build_fmus, recorded_build, source_digest
+
+DEFAULT_OPTIONS = {"guard": True}
+"""The options of ``uvms-cosim build``, used for an FMU that records none."""
+
+
+class FmuDirError(Exception):
+    """A folder of FMUs that cannot be used, or a stale FMU the user chose not to rebuild."""
+
+
+def stale_reason(name: str, fmu: Path) -> str | None:
+    """Why the built-in FMU file ``fmu`` of model ``name`` is stale; None if it is not."""
+    record = recorded_build(fmu)
+    options = DEFAULT_OPTIONS if record is None else record["options"]
+    expected = source_digest(name, options)
+    if expected is None:
+        return None
+    if record is None:
+        return "built by an older version, no build digest recorded"
+    if record.get("digest") != expected:
+        return "built from other sources or another Python than this checkout's"
+    return None
+
+
+def check_fmu_dir(fmu_dir: Path, *, create: bool = False, option: str = "--fmu-dir") -> None:
+    """Refuse a folder of FMUs that is a file or whose parent folder does not exist.
+
+    ``create``: a missing folder is made with all its parents (the default folder).
+
+    Raises
+    ------
+    FmuDirError
+        With one line naming the path and what was expected.
+    """
+    fmu_dir = Path(fmu_dir)
+    if fmu_dir.exists() and not fmu_dir.is_dir():
+        raise FmuDirError(f"{option} {fmu_dir}: is a file; expected a folder of FMUs")
+    if fmu_dir.is_dir():
+        return
+    parent = Path(fmu_dir.absolute()).parent
+    if not create and not parent.is_dir():
+        raise FmuDirError(f"{option} {fmu_dir}: its parent folder {parent} does not exist; "
+                          "expected a folder of FMUs or a new folder in an existing one")
+    for folder in (fmu_dir, *fmu_dir.parents):
+        if folder.exists() and not folder.is_dir():
+            raise FmuDirError(f"{option} {fmu_dir}: {folder} is a file, not a folder")
+
+
+def ensure_fmus(names: Iterable[str], fmu_dir: Path, *, rebuild: bool = True,
+                say: Callable[[str], None] | None = None) -> list[Path]:
+    """The files of the built-in FMUs ``names`` in ``fmu_dir``, built or rebuilt as needed.
+
+    Missing FMUs are built; stale ones are rebuilt with the options they were built
+    with, each case said in one line. With ``rebuild=False`` a stale FMU is an error.
+
+    Raises
+    ------
+    FmuDirError
+        For a stale FMU with ``rebuild=False``.
+    """
+    if say is None:
+        def say(text: str) -> None:
+            print(text, file=sys.stderr)
+    fmu_dir = Path(fmu_dir)
+    names = sorted(set(names))
+    missing, stale = [], {}
+    for name in names:
+        path = fmu_dir / f"{name}.fmu"
+        if not path.is_file():
+            missing.append(name)
+        elif (reason := stale_reason(name, path)) is not None:
+            stale[name] = reason
+    if stale and not rebuild:
+        reasons = "; ".join(sorted(set(stale.values())))
+        raise FmuDirError(f"stale FMUs in {fmu_dir}: {', '.join(stale)} ({reasons}); rebuild "
+                          f"them with 'uvms-cosim build --out {fmu_dir}', or leave out "
+                          "--no-rebuild")
+    if missing:
+        say(f"building {', '.join(missing)} into {fmu_dir}")
+        fmu_dir.mkdir(parents=True, exist_ok=True)
+        build_fmus(fmu_dir, missing)
+    groups: dict[str, tuple[dict, list[str]]] = {}
+    for name in stale:
+        record = recorded_build(fmu_dir / f"{name}.fmu")
+        options = dict(DEFAULT_OPTIONS if record is None else record["options"])
+        groups.setdefault(json.dumps(options, sort_keys=True), (options, []))[1].append(name)
+    for options, group in groups.values():
+        reasons = sorted({stale[n] for n in group})
+        say(f"rebuilding {', '.join(group)} in {fmu_dir}: {'; '.join(reasons)}")
+        build_fmus(fmu_dir, group, **options)
+    return [fmu_dir / f"{name}.fmu" for name in names]
+
