@@ -392,6 +392,7 @@ def sweep_command(args: argparse.Namespace, command: Sequence[str] = ("uvms-cosi
         STORE_NAME,
         SweepError,
         SweepInterruptedError,
+        builtin_names,
         load_sweep,
         run_sweep,
         tls_security,
@@ -408,10 +409,15 @@ def sweep_command(args: argparse.Namespace, command: Sequence[str] = ("uvms-cosi
         security = tls_security(args.tls_ca_file, args.tls_cert, args.tls_key)
         spec = load_sweep(args.sweep)
         out = Path(args.out or Path("results") / f"sweep-{spec.name}")
+        resume = args.resume and (out / STORE_NAME).is_file()
         if (out / STORE_NAME).exists() and not (args.resume or args.force):
             raise OutputError(f"--out {out}: already holds a sweep; continue it with "
                               "--resume, choose another --out, or add --force to replace it")
-        ours = claim_folder(out, command, force=args.force, keep=args.resume)
+        if not resume:
+            check_target(out, force=args.force)
+        # Stale FMUs are rebuilt (or refused) before anything is written.
+        ready_fmus(builtin_names(spec), args.fmu_dir, not args.no_rebuild)
+        ours = claim_folder(out, command, force=args.force, keep=resume)
         outcome = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                             security=security, resume=args.resume,
                             retry_failed=args.retry_failed, fmu_dir=args.fmu_dir,

@@ -891,6 +891,15 @@ class SweepOutcome:
     outputs: list[Path] = field(default_factory=list)
 
 
+def builtin_names(spec: SweepSpec) -> list[str]:
+    """The built-in FMU names the sweep's scenarios use, sorted."""
+    names: set[str] = set()
+    for entry in spec.scenarios:
+        names |= {s.builtin for s in load_scenario(entry.path).components.values()
+                  if isinstance(s, ComponentSpec) and s.builtin}
+    return sorted(names)
+
+
 def builtin_fmus(spec: SweepSpec, fmu_dir: str | Path, rebuild: bool = True
                  ) -> dict[str, bytes]:
     """The bytes of the built-in FMUs the sweep's scenarios use.
@@ -901,10 +910,7 @@ def builtin_fmus(spec: SweepSpec, fmu_dir: str | Path, rebuild: bool = True
     from ..cosim.service import ready_fmus
 
     fmu_dir = Path(fmu_dir)
-    names: set[str] = set()
-    for entry in spec.scenarios:
-        names |= {s.builtin for s in load_scenario(entry.path).components.values()
-                  if isinstance(s, ComponentSpec) and s.builtin}
+    names = builtin_names(spec)
     ready_fmus(names, fmu_dir, rebuild)
     return {n: (fmu_dir / f"{n}.fmu").read_bytes() for n in sorted(names)}
 

@@ -1,0 +1,141 @@
+"""Built FMUs record what they were built from; stale ones are rebuilt or refused."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import GUARD
+
+from uvms_cosim.fmi.build import recorded_build, source_digest
+from uvms_cosim.fmi.stale import FmuDirError, check_fmu_dir, stale_reason
+
+REPO = Path(__file__).resolve().parents[2]
+
+pytestmark = pytest.mark.fmi
+
+
+def test_every_built_fmu_records_the_digest_of_this_checkout(fmus):
+    for name, path in fmus.items():
+        record = recorded_build(path)
+        assert record["options"] == {"guard": GUARD}
+        assert record["digest"] == source_digest(name, {"guard": GUARD})
+        assert stale_reason(name, path) is None
+
+
+def test_the_digest_covers_options_and_differs_per_fmu():
+    assert source_digest("PDController", {"guard": True}) != \
+        source_digest("PDController", {"guard": False})
+    assert source_digest("PDController", {"guard": True}) != \
+        source_digest("NNController", {"guard": True})
+
+
+def test_a_folder_of_fmus_that_is_a_file_or_has_no_parent_is_refused(tmp_path):
+    file = tmp_path / "fmus"
+    file.write_text("x", encoding="utf-8")
+    with pytest.raises(FmuDirError) as info:
+        check_fmu_dir(file)
+    assert str(info.value) == f"--fmu-dir {file}: is a file; expected a folder of FMUs"
+    lost = tmp_path / "no" / "such" / "fmus"
+    with pytest.raises(FmuDirError) as info:
+        check_fmu_dir(lost)
+    assert str(info.value) == (f"--fmu-dir {lost}: its parent folder {lost.parent} does "
+                               "not exist; expected a folder of FMUs or a new folder in an "
+                               "existing one")
+    check_fmu_dir(lost, create=True)  # the default folder: created when FMUs are built
+    check_fmu_dir(tmp_path / "new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fmus"]
+
+
+def cli(*args, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "uvms_cosim", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, env=env)
+
+
+def read_results(folder: Path) -> tuple[list[str], np.ndarray]:
+    path = folder / "results.csv"
+    with open(path, encoding="utf-8") as f:
+        header = f.readline().strip().split(",")
+    return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+def test_an_edited_gain_default_rebuilds_the_fmus_or_is_refused(tmp_path, fmus):
+    """A copy of the checkout whose PD gain default is edited after its FMUs were built."""
+    copy = tmp_path / "checkout"
+    ignore = shutil.ignore_patterns("__pycache__", "*.fmu")
+    for part in ("uvms_cosim", "fmus"):
+        shutil.copytree(REPO / part, copy / part, ignore=ignore)
+    scenario = copy / "pd.toml"
+    text = (REPO / "scenarios" / "paper-pd.toml").read_text(encoding="utf-8")
+    scenario.write_text(text.replace("stop = 5.0", "stop = 0.3"), encoding="utf-8")
+    fmu_dir = copy / "fmus-built"
+    fmu_dir.mkdir()
+    for path in fmus.values():
+        shutil.copy2(path, fmu_dir)
+    env = {**os.environ, "PYTHONPATH": str(copy)}
+    run = ("run", scenario, "--fmu-dir", fmu_dir, "--no-figures", "--quiet")
+    where = subprocess.run([sys.executable, "-c", "import uvms_cosim; print(uvms_cosim.__file__)"],
+                           capture_output=True, text=True, cwd=copy, env=env, check=True)
+    assert where.stdout.strip() == str(copy / "uvms_cosim" / "__init__.py")
+
+    # Built from the same sources: used as they are.
+    done = cli(*run, "--out", "before", cwd=copy, env=env)
+    assert done.returncode == 0, done.stderr
+    assert "building" not in done.stderr
+    _, before = read_results(copy / "before")
+
+    parameters = copy / "uvms_cosim" / "model" / "parameters.py"
+    text = parameters.read_text(encoding="utf-8")
+    assert text.count("lambda2: float = 300.0") == 1
+    parameters.write_text(text.replace("lambda2: float = 300.0", "lambda2: float = 150.0"))
+
+    stamp = {p.name: p.read_bytes() for p in fmu_dir.iterdir()}
+    done = cli(*run, "--out", "refused", "--no-rebuild", cwd=copy, env=env)
+    assert done.returncode == 2
+    assert done.stderr == (
+        f"uvms-cosim: error: stale FMUs in {fmu_dir}: JointTrajectory, PDController, UvmsArm "
+        "(built from other sources or another Python than this checkout's); rebuild them "
+        f"with 'uvms-cosim build --out {fmu_dir}', or leave out --no-rebuild\n")
+    # Every command that uses the built-in FMUs refuses the same way, writing nothing.
+    sweep = copy / "sweep.toml"
+    sweep.write_text(f'[scenarios]\nPD = "{scenario}"\n[seeds]\ncount = 1\n',
+                     encoding="utf-8")
+    stale = (f"stale FMUs in {fmu_dir}: PDController (built from other sources or another "
+             f"Python than this checkout's); rebuild them with 'uvms-cosim build --out "
+             f"{fmu_dir}', or leave out --no-rebuild\n")
+    for args, prefix in (
+            (("validate", "PDController", "--fmu-dir", fmu_dir), "uvms-cosim: error: "),
+            (("export-ssp", scenario, "--out", "refused.ssp", "--fmu-dir", fmu_dir),
+             "uvms-cosim: error: "),
+            (("sweep", sweep, "--out", "refused", "--fmu-dir", fmu_dir, "--workers", "1"),
+             "uvms-cosim sweep: ")):
+        done = cli(*args, "--no-rebuild", cwd=copy, env=env)
+        assert done.returncode == 2, done.stderr
+        if args[0] == "validate":
+            assert done.stderr == prefix + stale
+        else:
+            assert done.stderr == prefix + stale.replace(
+                "PDController", "JointTrajectory, PDController, UvmsArm")
+    assert {p.name: p.read_bytes() for p in fmu_dir.iterdir()} == stamp
+    assert not (copy / "refused").exists() and not (copy / "refused.ssp").exists()
+
+    done = cli(*run, "--out", "after", cwd=copy, env=env)
+    assert done.returncode == 0, done.stderr
+    assert f"rebuilding JointTrajectory, PDController, UvmsArm in {fmu_dir}: " in done.stderr
+    header, after = read_results(copy / "after")
+    done = cli(*run, "--out", "in-process", "--in-process", cwd=copy, env=env)
+    assert done.returncode == 0, done.stderr
+    header_ip, in_process = read_results(copy / "in-process")
+    assert header_ip == header
+    # The FMU path follows the edit and agrees with the in-process run of the copy.
+    assert np.abs(after - in_process).max() <= 1e-9
+    e1 = header.index("plant.q[1]")
+    assert np.abs(after[:, e1] - before[:, e1]).max() > 1e-3
+    # Fresh again: a second run rebuilds nothing.
+    done = cli(*run, "--out", "after", "--no-rebuild", cwd=copy, env=env)
+    assert done.returncode == 0, done.stderr
