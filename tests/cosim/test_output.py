@@ -304,3 +304,21 @@ def test_sweep_refuses_a_file_a_foreign_folder_and_a_finished_sweep(work):
     refused_by_cli(work, (*args, "--out", "old"),
                    "uvms-cosim sweep: --out old: already holds a sweep; continue it with "
                    "--resume, choose another --out, or add --force to replace it")
+
+
+def test_a_run_whose_writing_fails_midway_leaves_the_previous_results(work, monkeypatch):
+    from uvms_cosim import cli as command_line
+
+    monkeypatch.chdir(work)
+    run = ["run", "paper-pd.toml", "--in-process", "--quiet", "--out", "res"]
+    assert command_line.main(run) == 0
+    before = snapshot(work)
+
+    def disk_full(folder: Path, curves) -> None:
+        (folder / "joints.png").write_bytes(b"half a figure")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(command_line, "write_figures", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        command_line.main(run)
+    assert snapshot(work) == before

@@ -139,3 +139,23 @@ def test_an_edited_gain_default_rebuilds_the_fmus_or_is_refused(tmp_path, fmus):
     # Fresh again: a second run rebuilds nothing.
     done = cli(*run, "--out", "after", "--no-rebuild", cwd=copy, env=env)
     assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("command", ["run", "validate", "export-ssp", "sweep", "build"])
+def test_every_command_refuses_an_fmu_dir_that_is_a_file_or_has_no_parent(tmp_path, command):
+    (tmp_path / "fmus").write_text("x", encoding="utf-8")
+    scenario = REPO / "scenarios" / "paper-pd.toml"
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'[scenarios]\nPD = "{scenario}"\n[seeds]\ncount = 1\n', encoding="utf-8")
+    args = {"run": ("run", scenario, "--out", "out"), "validate": ("validate",),
+            "export-ssp": ("export-ssp", scenario, "--out", "out.ssp"),
+            "sweep": ("sweep", sweep, "--out", "out"), "build": ("build",)}[command]
+    option = "--out" if command == "build" else "--fmu-dir"
+    prefix = "uvms-cosim sweep: " if command == "sweep" else "uvms-cosim: error: "
+    for folder, problem in (
+            ("fmus", "is a file; expected a folder of FMUs"),
+            ("no/fmus", f"its parent folder {tmp_path / 'no'} does not exist; expected a "
+                        "folder of FMUs or a new folder in an existing one")):
+        done = cli(*args, option, folder, cwd=tmp_path)
+        assert (done.returncode, done.stderr) == (2, f"{prefix}{option} {folder}: {problem}\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fmus", "sweep.toml"]
