@@ -1,8 +1,9 @@
 """The ``uvms-cosim`` command line: argparse over plain functions.
 
 Exit codes: 0 success; 1 a run failed midway (partial results are written and
-marked); 2 bad input (scenario, override, FMU or a parameter an FMU rejects at
-initialization), reported as one line on stderr, with nothing written.
+marked); 2 bad input (scenario, override, FMU, a parameter an FMU rejects at
+initialization, an output path the tool may not replace, a stale FMU with
+``--no-rebuild``), reported as one line on stderr, with nothing written.
 """
 
 from __future__ import annotations
