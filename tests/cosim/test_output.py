@@ -13,7 +13,14 @@ from pathlib import Path
 
 import pytest
 
-from uvms_cosim.cosim.output import MANIFEST, OutputError, Staging, check_target
+from uvms_cosim.cosim.output import (
+    MANIFEST,
+    OutputError,
+    Staging,
+    check_target,
+    claim_folder,
+    write_manifest,
+)
 
 
 def snapshot(root: Path) -> dict[str, tuple[int, bytes | None]]:
@@ -161,6 +168,30 @@ def test_folders_and_files_get_the_umask(tmp_path, mask):
         assert stat.S_IMODE(path.stat().st_mode) == 0o777 & ~mask
     for path in [out / "results.csv", out / MANIFEST, out / "sub" / "metrics.json"]:
         assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
+
+
+def test_a_folder_filled_in_place_is_claimed_continued_or_replaced_with_force(tmp_path):
+    sweep = tmp_path / "sweep"
+    assert claim_folder(sweep, ["uvms-cosim", "sweep"])
+    (sweep / "sweep.sqlite").write_bytes(b"store")
+    # Continued as it is (--resume); its manifest is rewritten at the end.
+    assert claim_folder(sweep, ["again"], keep=True)
+    assert (sweep / "sweep.sqlite").read_bytes() == b"store"
+    write_manifest(sweep, ["again"])
+    assert json.loads((sweep / MANIFEST).read_text())["files"] == ["sweep.sqlite"]
+    # A kept folder without a manifest stays someone else's.
+    legacy = tmp_path / "legacy"
+    legacy.mkdir()
+    assert not claim_folder(legacy, ["x"], keep=True)
+    assert sorted(p.name for p in legacy.iterdir()) == []
+    # A file in the way is refused, and replaced with --force.
+    thesis = tmp_path / "thesis"
+    thesis.write_text("chapter 1\n", encoding="utf-8")
+    refused(tmp_path, thesis, f"--out {thesis}: is a file, not a results folder; choose "
+            "another --out, or add --force to replace it")
+    assert claim_folder(thesis, ["x"], force=True)
+    assert sorted(p.name for p in thesis.iterdir()) == [MANIFEST]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["legacy", "sweep", "thesis"]
 
 
 # --------------------------------------------------------------------------- commands

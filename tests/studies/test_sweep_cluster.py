@@ -364,3 +364,10 @@ def test_cli_survives_ctrl_c_and_a_killed_client(fmu_dir, scenarios, tmp_path):
     assert f"10 cases: 10 done, 0 failed, 0 not run ({10 - before} run now)" in last.stdout
     rows = results(out)
     assert len(rows) == 10 and all(r.runs == 1 for r in rows.values())
+    # The folder's manifest, rewritten at the end of the resumed sweep, lists every file
+    # in it, so that the folder counts as the tool's own.
+    manifest = json.loads((out / ".uvms-cosim.json").read_text(encoding="utf-8"))
+    assert manifest["command"][:2] == ["uvms-cosim", "sweep"] and "--resume" in manifest["command"]
+    assert manifest["files"] == sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
+                                       if p.is_file() and p.name != ".uvms-cosim.json")
+    assert "sweep.sqlite" in manifest["files"]
