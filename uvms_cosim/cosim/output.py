@@ -63,7 +63,14 @@ class OutputError(Exception):
 
 
 def umask() -> int:
-    """The process's umask (read by setting it and putting it back)."""
+    """The process's umask."""
+    try:  # Linux says it; setting it to read it would race with other threads
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
@@ -76,13 +83,13 @@ def _way_out(option: str) -> str:
 def foreign_entries(folder: Path) -> list[str]:
     """The paths inside ``folder`` that its manifest does not list, sorted.
 
-    A folder without a valid manifest: every entry in it. An empty folder: none.
+    A folder without a valid manifest: the names of its entries (not walked: one is
+    enough to refuse it, and it may be large). An empty folder: none.
     """
-    present = _files(folder)
     listed = _manifest_files(folder / MANIFEST)
     if listed is None:
-        return present
-    return [p for p in present if p != MANIFEST and p not in listed]
+        return sorted(entry.name for entry in os.scandir(folder))
+    return [p for p in _files(folder) if p != MANIFEST and p not in listed]
 
 
 def _files(folder: Path) -> list[str]:
