@@ -47,6 +47,9 @@ def test_a_folder_of_fmus_that_is_a_file_or_has_no_parent_is_refused(tmp_path):
     assert str(info.value) == (f"--fmu-dir {lost}: its parent folder {lost.parent} does "
                                "not exist; expected a folder of FMUs or a new folder in an "
                                "existing one")
+    with pytest.raises(FmuDirError) as info:
+        check_fmu_dir(file / "fmus", create=True)
+    assert str(info.value) == f"--fmu-dir {file / 'fmus'}: {file} is a file, not a folder"
     check_fmu_dir(lost, create=True)  # the default folder: created when FMUs are built
     check_fmu_dir(tmp_path / "new")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fmus"]

@@ -39,9 +39,10 @@ def stale_reason(name: str, fmu: Path) -> str | None:
 
 
 def check_fmu_dir(fmu_dir: Path, *, create: bool = False, option: str = "--fmu-dir") -> None:
-    """Refuse a folder of FMUs that is a file or whose parent folder does not exist.
+    """Refuse a folder of FMUs that is a file, or whose parent folder does not exist.
 
-    ``create``: a missing folder is made with all its parents (the default folder).
+    ``create``: the folder may lack its parents too; they are made with it when FMUs
+    are built (the default folder).
 
     Raises
     ------
@@ -49,17 +50,17 @@ def check_fmu_dir(fmu_dir: Path, *, create: bool = False, option: str = "--fmu-d
         With one line naming the path and what was expected.
     """
     fmu_dir = Path(fmu_dir)
-    if fmu_dir.exists() and not fmu_dir.is_dir():
-        raise FmuDirError(f"{option} {fmu_dir}: is a file; expected a folder of FMUs")
-    if fmu_dir.is_dir():
-        return
+    for folder in (fmu_dir, *fmu_dir.parents):
+        if folder.exists():
+            if folder == fmu_dir and not folder.is_dir():
+                raise FmuDirError(f"{option} {fmu_dir}: is a file; expected a folder of FMUs")
+            if not folder.is_dir():
+                raise FmuDirError(f"{option} {fmu_dir}: {folder} is a file, not a folder")
+            break
     parent = Path(fmu_dir.absolute()).parent
-    if not create and not parent.is_dir():
+    if not (create or fmu_dir.is_dir() or parent.is_dir()):
         raise FmuDirError(f"{option} {fmu_dir}: its parent folder {parent} does not exist; "
                           "expected a folder of FMUs or a new folder in an existing one")
-    for folder in (fmu_dir, *fmu_dir.parents):
-        if folder.exists() and not folder.is_dir():
-            raise FmuDirError(f"{option} {fmu_dir}: {folder} is a file, not a folder")
 
 
 def ensure_fmus(names: Iterable[str], fmu_dir: Path, *, rebuild: bool = True,
