@@ -1,8 +1,9 @@
 """The ``uvms-cosim`` command line: argparse over plain functions.
 
 Exit codes: 0 success; 1 a run failed midway (partial results are written and
-marked); 2 bad input (scenario, override, FMU or a parameter an FMU rejects at
-initialization), reported as one line on stderr, with nothing written.
+marked); 2 bad input (scenario, override, FMU, a parameter an FMU rejects at
+initialization, an output path the tool may not replace, a stale FMU with
+``--no-rebuild``), reported as one line on stderr, with nothing written.
 """
 
 from __future__ import annotations
@@ -20,9 +21,27 @@ from pathlib import Path
 
 from . import __version__
 from .cosim.master import InitializationError, RunResult, format_log
-from .cosim.output import Staging, column_units, read_csv, write_csv, write_json
-from .cosim.scenario import ALGORITHMS, ScenarioError
-from .cosim.service import DEFAULT_FMU_DIR, Prepared, build_missing, execute, prepare
+from .cosim.output import (
+    OutputError,
+    Staging,
+    check_target,
+    claim_folder,
+    column_units,
+    read_csv,
+    write_csv,
+    write_json,
+    write_manifest,
+)
+from .cosim.scenario import ALGORITHMS, ScenarioError, load_scenario
+from .cosim.service import (
+    DEFAULT_FMU_DIR,
+    Prepared,
+    builtin_fmus,
+    execute,
+    prepare,
+    ready_fmus,
+)
+from .fmi.stale import FmuDirError, check_fmu_dir
 from .studies.figures import Curves, write_figures
 from .studies.metrics import metrics_table
 from .studies.run_metrics import controller_of, pulse_of, run_metrics
@@ -40,17 +59,21 @@ def build_command(out: Path) -> int:
     """``uvms-cosim build``: build every built-in FMU into ``out``."""
     from .fmi.build import build_fmus
 
+    check_fmu_dir(out, create=Path(out) == DEFAULT_FMU_DIR, option="--out")
     for path in build_fmus(Path(out)):
         print(path)
     return 0
 
 
-def validate_command(fmus: Sequence[str], fmu_dir: Path) -> int:
+def validate_command(fmus: Sequence[str], fmu_dir: Path, rebuild: bool = True) -> int:
     """``uvms-cosim validate``: check FMUs; returns the number of problems (at most 125)."""
     from .fmi import validate
+    from .fmi.declarations import COMPONENTS
 
+    ready_fmus([f for f in fmus or COMPONENTS if f in COMPONENTS and not Path(f).exists()],
+               fmu_dir, rebuild)
     try:
-        paths = validate.resolve_fmus(fmus, fmu_dir, build_missing)
+        paths = validate.resolve_fmus(fmus, fmu_dir)
     except FileNotFoundError as exc:
         raise CommandError(str(exc)) from None
     reports = validate.validate_fmus(paths, lambda text: print(text, file=sys.stderr))
@@ -101,23 +124,24 @@ def run_command(scenario: str, out: Path | None, overrides: Sequence[str], in_pr
                 algorithm: str | None, fmu_dir: Path, figures: bool = True,
                 progress: bool = True, stop: float | None = None,
                 step: float | None = None, redraw: bool | None = None,
-                strict: bool = False) -> int:
-    """``uvms-cosim run``: one scenario into ``out`` (default results/<stem>)."""
+                strict: bool = False, force: bool = False, rebuild: bool = True,
+                command: Sequence[str] = ("uvms-cosim", "run")) -> int:
+    """``uvms-cosim run``: one scenario into ``out`` (default results/<stem>).
+
+    ``force`` allows replacing an ``out`` that is not a results folder; ``command``
+    is recorded in the folder's manifest.
+    """
+    out = Path(out) if out is not None else Path("results") / Path(scenario).stem
+    check_target(out, force=force)  # before running, so that no run is wasted
     prepared = prepare(scenario, overrides, in_process, algorithm, fmu_dir, stop=stop,
-                       step=step, strict=strict)
+                       step=step, strict=strict, rebuild=rebuild)
     # redraw: a child of compare, which reports the warnings and failures itself.
     if not redraw:
         _warn_unconnected(prepared)
     result = _execute(prepared, progress, redraw)
-    out = Path(out) if out is not None else Path("results") / Path(scenario).stem
     metrics = run_metrics(prepared, result, overrides)
-    staging = Staging(out)
-    try:
+    with Staging(out, command, force=force) as staging:
         _write_run(staging.path, prepared, result, metrics, figures)
-        staging.commit()
-    except BaseException:
-        staging.discard()
-        raise
     print(metrics_table([(prepared.system.scenario.name, metrics)]))
     print(f"\nwritten to {out}")
     if not redraw:
@@ -136,8 +160,9 @@ def _execute(prepared: Prepared, progress: bool, redraw: bool | None = None) -> 
 def _child_command(scenario: str, out: Path, overrides: Sequence[str], in_process: bool,
                    algorithm: str | None, fmu_dir: Path, stop: float | None,
                    step: float | None) -> list[str]:
+    # --no-rebuild: the FMUs are fresh, and parallel runs must not rebuild them.
     cmd = [sys.executable, "-m", "uvms_cosim", "run", scenario, "--out", str(out),
-           "--quiet", "--no-figures", "--fmu-dir", str(fmu_dir)]
+           "--quiet", "--no-figures", "--fmu-dir", str(fmu_dir), "--no-rebuild"]
     for option, value in (("--stop", stop), ("--step", step)):
         if value is not None:
             cmd += [option, repr(value)]
@@ -219,7 +244,9 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
                     in_process: bool, algorithm: str | None, fmu_dir: Path,
                     figures: bool = True, progress: bool = True,
                     workers: int | None = None, stop: float | None = None,
-                    step: float | None = None, strict: bool = False) -> int:
+                    step: float | None = None, strict: bool = False, force: bool = False,
+                    rebuild: bool = True,
+                    command: Sequence[str] = ("uvms-cosim", "compare")) -> int:
     """``uvms-cosim compare``: several scenarios, overlaid figures and one metrics table.
 
     Every scenario is checked first, so that a bad one stops the comparison before
@@ -228,8 +255,10 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
     FMUs that embed Python share their host's interpreter, so a fresh process per
     run keeps one run's module state out of the next.
     """
+    out = Path(out) if out is not None else Path("results") / "compare"
+    check_target(out, force=force)
     prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir, stop=stop, step=step,
-                        strict=strict) for s in scenarios]
+                        strict=strict, rebuild=rebuild) for s in scenarios]
     for p in prepared:
         _warn_unconnected(p)
     labels: list[str] = []
@@ -238,9 +267,7 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
         while label in labels:
             label, k = f"{p.system.scenario.name}-{k}", k + 1
         labels.append(label)
-    out = Path(out) if out is not None else Path("results") / "compare"
-    staging = Staging(out)
-    try:
+    with Staging(out, command, force=force) as staging:
         commands = [_child_command(s, staging.path / label, overrides, in_process, algorithm,
                                    fmu_dir, stop, step) for s, label in zip(scenarios, labels)]
         workers = max(1, min(len(commands), workers or 1))
@@ -265,13 +292,9 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
         table = metrics_table(list(zip(labels, metrics)))
         (staging.path / "metrics.md").write_text(table + "\n", encoding="utf-8")
         write_json(staging.path / "metrics.json", {"scenarios": labels,
-                                              "metrics": dict(zip(labels, metrics))})
+                                                   "metrics": dict(zip(labels, metrics))})
         if figures:
             write_figures(staging.path, [c for c in curves if len(c.time)])
-        staging.commit()
-    except BaseException:
-        staging.discard()
-        raise
     print(table)
     print(f"\nwritten to {out}")
     partial = False
@@ -287,7 +310,8 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
 
 
 def plot_command(files: Sequence[Path], out: Path | None, labels: Sequence[str],
-                 roles: Sequence[str]) -> int:
+                 roles: Sequence[str], force: bool = False,
+                 command: Sequence[str] = ("uvms-cosim", "plot")) -> int:
     """``uvms-cosim plot``: the figures of results CSVs already on disk."""
     from .studies.replot import ReplotError, replot
 
@@ -298,16 +322,11 @@ def plot_command(files: Sequence[Path], out: Path | None, labels: Sequence[str],
             raise CommandError(f"--role {text}: expected ROLE=INSTANCE.VARIABLE")
         given[role.strip()] = target.strip()
     out = Path(out) if out is not None else Path("results") / "plot"
-    staging = Staging(out)
     try:
-        written = replot([Path(f) for f in files], staging.path, labels, given)
-        staging.commit()
+        with Staging(out, command, force=force) as staging:
+            written = replot([Path(f) for f in files], staging.path, labels, given)
     except ReplotError as exc:
-        staging.discard()
         raise CommandError(str(exc)) from None
-    except BaseException:
-        staging.discard()
-        raise
     for path in written:
         print(out / path.name)
     return 0
@@ -330,8 +349,16 @@ def _experiment_options(p: argparse.ArgumentParser) -> None:
 
 def _fmu_dir_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fmu-dir", type=Path, default=DEFAULT_FMU_DIR, metavar="DIR",
-                   help="folder of the built-in FMUs, built there when missing "
-                        "(default: build/fmus)")
+                   help="folder of the built-in FMUs, built there when missing and "
+                        "rebuilt when stale (default: build/fmus)")
+    p.add_argument("--no-rebuild", action="store_true",
+                   help="refuse (exit 2) a built-in FMU built from other sources than this "
+                        "checkout instead of rebuilding it")
+
+
+def _force_option(p: argparse.ArgumentParser, what: str = "a file or a folder") -> None:
+    p.add_argument("--force", action="store_true",
+                   help=f"allow --out to replace {what} that uvms-cosim did not write")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -350,6 +377,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="communication algorithm (default: the scenario's)")
         _fmu_dir_option(p)
         _experiment_options(p)
+        _force_option(p)
         p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.add_argument("--strict", action="store_true",
@@ -396,6 +424,7 @@ def _parser() -> argparse.ArgumentParser:
                    metavar="ROLE=INSTANCE.VARIABLE",
                    help="the signal of a role (q, q_d, ee, ee_d, u, i, W1_norm, W2_norm, "
                         "V1) when its name does not tell")
+    _force_option(p)
     _validate_parser(sub)
     _export_ssp_parser(sub)
     _sweep_parser(sub)
@@ -435,23 +464,29 @@ def _export_ssp_parser(sub) -> None:
     _set_option(p)
     _fmu_dir_option(p)
     _experiment_options(p)
+    _force_option(p)
 
 
 def export_ssp_command(scenario: str, out: Path, osp: bool, overrides: Sequence[str],
                        fmu_dir: Path, stop: float | None = None,
-                       step: float | None = None) -> int:
+                       step: float | None = None, force: bool = False, rebuild: bool = True,
+                       command: Sequence[str] = ("uvms-cosim", "export-ssp")) -> int:
     """``uvms-cosim export-ssp``: the scenario as an SSP archive or an OSP folder."""
     from .export.ssp import export
 
     out = Path(out)
     if not osp and out.suffix != ".ssp":
         raise CommandError(f"--out {out}: expected a file name ending in .ssp")
+    kind = "folder" if osp and out.suffix != ".zip" else "file"
+    check_target(out, kind=kind, force=force)
+    ready_fmus(builtin_fmus(load_scenario(scenario)), fmu_dir, rebuild)
     try:
-        written = export(scenario, out, osp=osp, overrides=overrides, fmu_dir=fmu_dir,
-                         build=build_missing, stop=stop, step=step)
+        with Staging(out, command, kind=kind, force=force) as staging:
+            export(scenario, staging.path, osp=osp, overrides=overrides, fmu_dir=fmu_dir,
+                   stop=stop, step=step)
     except OSError as exc:
         raise CommandError(str(exc)) from None
-    print(written)
+    print(out)
     return 0
 
 
@@ -478,6 +513,7 @@ def _sweep_parser(sub) -> None:
                    help="print the cases (with their overrides) and their count; run nothing")
     p.add_argument("--limit", type=int, metavar="N",
                    help="run only the first N cases (a quick look before a long sweep)")
+    _force_option(p, "a sweep, a file or a folder")
     _fmu_dir_option(p)
     _experiment_options(p)
     p.add_argument("--tls-ca-file", default=None, help="CA certificate of a TLS cluster")
@@ -485,7 +521,8 @@ def _sweep_parser(sub) -> None:
     p.add_argument("--tls-key", default=None, help="this client's TLS private key")
 
 
-def sweep_command(args: argparse.Namespace) -> int:
+def sweep_command(args: argparse.Namespace, command: Sequence[str] = ("uvms-cosim", "sweep")
+                  ) -> int:
     """``uvms-cosim sweep``; returns the exit code.
 
     0 when every case finished without error, 1 when some cases failed, 2 for a bad
@@ -493,8 +530,10 @@ def sweep_command(args: argparse.Namespace) -> int:
     when interrupted.
     """
     from .studies.sweep import (
+        STORE_NAME,
         SweepError,
         SweepInterruptedError,
+        builtin_names,
         case_listing,
         expand_cases,
         load_sweep,
@@ -521,12 +560,23 @@ def sweep_command(args: argparse.Namespace) -> int:
         if args.list:
             print(case_listing(expand_cases(spec)[:args.limit]))
             return 0
-        out = args.out or Path("results") / f"sweep-{spec.name}"
+        out = Path(args.out or Path("results") / f"sweep-{spec.name}")
+        resume = args.resume and (out / STORE_NAME).is_file()
+        if (out / STORE_NAME).exists() and not (args.resume or args.force):
+            raise OutputError(f"--out {out}: already holds a sweep; continue it with "
+                              "--resume, choose another --out, or add --force to replace it")
+        if not resume:
+            check_target(out, force=args.force)
+        # Stale FMUs are rebuilt (or refused) before anything is written.
+        ready_fmus(builtin_names(spec), args.fmu_dir, not args.no_rebuild)
+        ours = claim_folder(out, command, force=args.force, keep=resume)
         outcome = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                             security=security, resume=args.resume,
                             retry_failed=args.retry_failed, fmu_dir=args.fmu_dir,
-                            limit=args.limit)
-    except (SweepError, StoreError, ValueError) as exc:
+                            rebuild=not args.no_rebuild, limit=args.limit)
+        if ours:
+            write_manifest(out, command)
+    except (SweepError, StoreError, ValueError, OutputError, FmuDirError) as exc:
         print(f"uvms-cosim sweep: {exc}", file=sys.stderr)
         return 2
     except SweepInterruptedError as exc:
@@ -550,29 +600,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``uvms-cosim``; returns the exit code."""
     args = _parser().parse_args(argv)
     try:
+        # The command as typed, recorded in the manifest of what it writes.
+        command = ["uvms-cosim", *(sys.argv[1:] if argv is None else map(str, argv))]
         if args.command == "build":
             return build_command(args.out)
         if args.command == "validate":
-            return validate_command(args.fmus, args.fmu_dir)
+            return validate_command(args.fmus, args.fmu_dir, not args.no_rebuild)
         if args.command == "export-ssp":
             return export_ssp_command(args.scenario, args.out, args.osp, args.overrides,
-                                      args.fmu_dir, args.stop, args.step)
+                                      args.fmu_dir, args.stop, args.step, args.force,
+                                      not args.no_rebuild, command)
         if args.command == "sweep":
-            return sweep_command(args)
+            return sweep_command(args, command)
         if args.command == "plot":
-            return plot_command(args.files, args.out, args.labels, args.roles)
+            return plot_command(args.files, args.out, args.labels, args.roles, args.force,
+                                command)
         if args.command == "compare":
             return compare_command(args.scenarios, args.out, args.overrides,
                                    args.in_process, args.algorithm, args.fmu_dir,
                                    not args.no_figures, not args.quiet, args.jobs,
-                                   args.stop, args.step, args.strict)
+                                   args.stop, args.step, args.strict, args.force,
+                                   not args.no_rebuild, command)
         common = dict(overrides=args.overrides, in_process=args.in_process,
                       algorithm=args.algorithm, fmu_dir=args.fmu_dir,
                       figures=not args.no_figures, progress=not args.quiet,
-                      stop=args.stop, step=args.step, strict=args.strict)
+                      stop=args.stop, step=args.step, strict=args.strict, force=args.force,
+                      rebuild=not args.no_rebuild, command=command)
         return run_command(args.scenario, args.out, **common,
                            redraw=True if args.redraw_progress else None)
-    except (ScenarioError, CommandError) as exc:
+    except (ScenarioError, CommandError, OutputError, FmuDirError) as exc:
         print(f"uvms-cosim: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
