@@ -252,7 +252,7 @@ def test_run_replaces_its_own_folder_and_with_force_a_file(work):
     done = cli(*run, "--out", "thesis.tex", "--force", cwd=work)
     assert done.returncode == 0, done.stderr
     assert sorted(p.name for p in (work / "thesis.tex").iterdir()) == [
-        MANIFEST, "metrics.json", "results.csv"]
+        MANIFEST, "log.txt", "metrics.json", "results.csv", "results.units.json"]
     assert sorted(p.name for p in work.iterdir()) == [
         "notes", "paper-pd.toml", "results", "thesis.tex"]
 

@@ -468,3 +468,13 @@ def test_fmus_run_in_a_fresh_environment_with_only_numpy_and_fmpy(fmus, tmp_path
                           cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert done.stdout.count(" ok ") == len(NAMES), done.stdout
+
+
+def test_committed_interface_page_holds_the_generated_variables():
+    from uvms_cosim.fmi import interface_doc
+
+    page = interface_doc.PAGE.read_text(encoding="utf-8")
+    assert page == interface_doc.generated_page(page)
+    for name, component in COMPONENTS.items():
+        assert f"### {name}\n" in page
+        assert all(f"| `{v.name}` |" in page for v in component.variables)

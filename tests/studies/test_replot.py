@@ -77,8 +77,8 @@ def test_plot_command_draws_and_refuses_bad_input(tmp_path):
     out = tmp_path / "figs"
     done = cli("plot", good, "--out", out, "--label", "nn")
     assert done.returncode == 0, done.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["errors.png", "joints.png", "nn.png",
-                                                     "voltages.png"]
+    assert sorted(p.name for p in out.iterdir()) == [".uvms-cosim.json", "errors.png",
+                                                     "joints.png", "nn.png", "voltages.png"]
     bad = tmp_path / "notes.txt"
     bad.write_text("not a table\n")
     done = cli("plot", bad, "--out", tmp_path / "none")

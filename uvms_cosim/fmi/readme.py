@@ -105,6 +105,17 @@ def _procedure(name: str) -> list[str]:
     return steps
 
 
+def variable_table(component: Component) -> list[str]:
+    """The markdown table of a component's variables: name, causality, type, unit,
+    start value and description."""
+    lines = ["| Name | Causality | Type | Unit | Start | Description |",
+             "|---|---|---|---|---|---|"]
+    for v in component.variables:
+        lines.append(f"| `{v.name}` | {v.causality} | {v.type} | {v.unit or '1'} | "
+                     f"{_start(v)} | {v.description} |")
+    return lines
+
+
 def readme_text(name: str) -> str:
     """The readme of FMU ``name``: description, equations and variable table (markdown)."""
     component: Component = COMPONENTS[name]
@@ -123,13 +134,7 @@ def readme_text(name: str) -> str:
         "",
         "## Variables",
         "",
-        "| Name | Causality | Type | Unit | Start | Description |",
-        "|---|---|---|---|---|---|",
-    ]
-    for v in component.variables:
-        lines.append(f"| `{v.name}` | {v.causality} | {v.type} | {v.unit or '1'} | "
-                     f"{_start(v)} | {v.description} |")
-    lines += [
+        *variable_table(component),
         "",
         "## Reference result",
         "",
