@@ -267,7 +267,7 @@ def test_run_results_get_the_umask(work, mask):
     for folder in (work / "deep", out):
         assert stat.S_IMODE(folder.stat().st_mode) == 0o777 & ~mask
     files = list(out.iterdir())
-    assert {p.suffix for p in files} == {".json", ".csv", ".png"}
+    assert {p.suffix for p in files} == {".json", ".csv", ".png", ".txt"}
     for path in files:
         assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask, path.name
 
