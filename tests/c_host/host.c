@@ -2,13 +2,15 @@
  * run without Python in the host process.
  *
  *   host LIBRARY RESOURCE_URI GUID [-h STEP] [-T STOP] [-r VR=VALUE] [-i VR=VALUE]
- *        [-b VR=0|1] [-f FILE] -o VR[,VR...]
+ *        [-b VR=0|1] [-f FILE] [-l] [-E] -o VR[,VR...]
  *
  * -r, -i, -b set a Real, Integer or Boolean variable in initialization mode; FILE holds
  * the same settings one per line ("r 3 0.5", "i 7 12", "b 9 1", '#' starts a comment).
  * Runs fixed steps of STEP (default 0.01 s) from 0 to STOP (default 1 s) and prints
- * "time" and the Real outputs -o as CSV, one row per communication point. Exits with 0,
- * or 1 after the first FMI call that does not return fmi2OK.
+ * "time" and the Real outputs -o as CSV, one row per communication point. -l turns the
+ * FMU's debug logging on; -E prints the process environment to stderr before the
+ * library is loaded and after it is unloaded ("env-before: NAME=VALUE" ...). Exits
+ * with 0, or 1 after the first FMI call that does not return fmi2OK.
  */
 #include <dlfcn.h>
 #include <math.h>
@@ -21,6 +23,8 @@
 #include "fmi2_abi.h"
 
 #define MAX_VALUES 256
+
+extern char **environ;
 
 static const char *const STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
 
@@ -50,7 +54,7 @@ static size_t n_outputs;
 static void usage(const char *why)
 {
     fprintf(stderr, "host: %s\nusage: host LIBRARY RESOURCE_URI GUID [-h STEP] [-T STOP] "
-                    "[-r VR=VALUE] [-i VR=VALUE] [-b VR=0|1] [-f FILE] -o VR[,VR...]\n",
+                    "[-r VR=VALUE] [-i VR=VALUE] [-b VR=0|1] [-f FILE] [-l] [-E] -o VR[,VR...]\n",
             why);
     exit(2);
 }
@@ -113,6 +117,12 @@ static void *symbol(void *library, const char *name)
     return f;
 }
 
+static void print_environment(const char *when)
+{
+    for (char **variable = environ; *variable; variable++)
+        fprintf(stderr, "env-%s: %s\n", when, *variable);
+}
+
 #define LOAD(name) __typeof__(&name) p_##name = (__typeof__(&name))symbol(library, #name)
 
 static int print_row(fmi2Component c, __typeof__(&fmi2GetReal) get, double t)
@@ -133,19 +143,23 @@ int main(int argc, char **argv)
         usage("LIBRARY, RESOURCE_URI and GUID are required");
     const char *path = argv[1], *resources = argv[2], *guid = argv[3];
     double step = 0.01, stop = 1.0;
-    int option;
+    int option, logging = 0, show_environment = 0;
     optind = 4;
-    while ((option = getopt(argc, argv, "h:T:r:i:b:f:o:")) != -1) {
+    while ((option = getopt(argc, argv, "h:T:r:i:b:f:o:lE")) != -1) {
         switch (option) {
         case 'h': step = atof(optarg); break;
         case 'T': stop = atof(optarg); break;
         case 'r': case 'i': case 'b': add_setting((char)option, optarg); break;
         case 'f': read_settings(optarg); break;
         case 'o': add_outputs(optarg); break;
+        case 'l': logging = 1; break;
+        case 'E': show_environment = 1; break;
         default: usage("unknown option");
         }
     }
 
+    if (show_environment)
+        print_environment("before");
     void *library = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!library) {
         fprintf(stderr, "host: %s\n", dlerror());
@@ -165,7 +179,8 @@ int main(int argc, char **argv)
 
     const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     fmi2Component c = p_fmi2Instantiate("host", fmi2CoSimulation, guid, resources,
-                                        &callbacks, fmi2False, fmi2False);
+                                        &callbacks, fmi2False,
+                                        logging ? fmi2True : fmi2False);
     if (!c) {
         fprintf(stderr, "host: fmi2Instantiate returned NULL\n");
         return 1;
@@ -202,5 +217,7 @@ int main(int argc, char **argv)
     CHECK(p_fmi2Terminate(c));
     p_fmi2FreeInstance(c);
     dlclose(library);
+    if (show_environment)
+        print_environment("after");
     return 0;
 }

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import io
+import platform
 import shutil
 import subprocess
 import sys
@@ -20,6 +21,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2LastSuccessfulTime
 
 from uvms_cosim.fmi.declarations import Component, Variable
 from uvms_cosim.fmi.guard import FORWARD_SUFFIX, install
+from uvms_cosim.fmi.guard.build import PYTHON_VERSION
 from uvms_cosim.fmi.validate import DISCARD, ERROR, FATAL, OK, Log
 from uvms_cosim.fmi.validate import call_status as status
 
@@ -500,6 +502,79 @@ def test_c_host_honours_uvms_cosim_pythonpath(toy, c_host, tmp_path):
     assert "numpy from UVMS_COSIM_PYTHONPATH" in done.stderr
     assert "the Python model could not be created" in done.stderr
 
+
+# -- the host process is left alone -------------------------------------------------------
+
+def environment(stderr: str, when: str) -> list[str]:
+    """The environment the C host printed with -E, ``when`` before or after."""
+    prefix = f"env-{when}: "
+    return [line[len(prefix):] for line in stderr.splitlines() if line.startswith(prefix)]
+
+
+@pytest.mark.parametrize("host_python", [False, True], ids=["plain", "host-PYTHONHOME"])
+def test_c_host_environment_unchanged_and_its_python_variables_ignored(
+        toy, c_host, tmp_path, host_python):
+    """Loading, instantiating, running and freeing leaves the environment as it was; a
+    PYTHONHOME / PYTHONPATH of the host (here pointing nowhere) does not reach the FMU."""
+    env = {"LANG": "C", "UVMS_TEST_MARK": "a=b c"}
+    if host_python:
+        env |= {"PYTHONHOME": str(tmp_path / "no-python"),
+                "PYTHONPATH": str(tmp_path / "no-packages")}
+    done = run_c_host(c_host, toy, ["-E", "-r", "0=0.7", "-o", "1"], env=env)
+    assert done.returncode == 0, done.stderr
+    before = environment(done.stderr, "before")
+    assert before == environment(done.stderr, "after")
+    assert sorted(before) == sorted(["PATH=/usr/bin:/bin",
+                                     *[f"{k}={v}" for k, v in env.items()]])
+    assert parse_csv(done.stdout) == run_fmpy(toy, {U: 0.7}, [Y])
+
+
+def test_c_host_log_says_which_python_runs(toy, c_host):
+    done = run_c_host(c_host, toy, ["-l", "-o", "1", "-T", "0.1"])
+    assert done.returncode == 0, done.stderr
+    assert (f"[OK] host (logAll): fmi2Instantiate: instance 'host' runs on Python "
+            f"{platform.python_version()} started from {sys.base_prefix}\n") in done.stderr
+
+
+def test_python_host_shares_its_interpreter_and_says_so(toy):
+    slave, log = open_fmu(toy, "instantiated", logging_on=True)
+    assert ("toy", OK, "logAll", f"fmi2Instantiate: instance 'toy' runs on the host's "
+            f"Python {platform.python_version()}") in log.messages
+    slave.freeInstance()
+
+
+def _damaged_home(home: Path) -> Path:
+    encodings = home / "lib" / f"python{PYTHON_VERSION}" / "encodings"
+    encodings.mkdir(parents=True)
+    (encodings / "__init__.py").write_text("raise ImportError('damaged runtime')\n")
+    return home
+
+
+BAD_HOMES = {
+    "missing": (lambda home: home,
+                "the Python home '{home}' is not a folder"),
+    "empty": (lambda home: (home.mkdir(), home)[1],
+              f"the Python home '{{home}}' holds no Python {PYTHON_VERSION} standard library "
+              f"({{home}}/lib/python{PYTHON_VERSION}/encodings/__init__.py is missing)"),
+    "damaged": (_damaged_home,
+                "the Python runtime at '{home}' did not start: init_fs_encoding: failed to "
+                "get the Python codec of the filesystem encoding"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_HOMES))
+def test_bad_python_home_gives_null_and_a_message_and_the_host_goes_on(toy, c_host,
+                                                                       tmp_path, case):
+    make, message = BAD_HOMES[case]
+    home = make(tmp_path / "home")
+    done = run_c_host(c_host, toy, ["-o", "1"], env={"UVMS_COSIM_PYTHONHOME": str(home)})
+    lines = done.stderr.splitlines()
+    # The host's own exit code and its own last line: it was not ended by Python.
+    assert done.returncode == 1, done.stderr
+    assert lines[-1] == "host: fmi2Instantiate returned NULL"
+    assert ("[Error] host (logStatusError): fmi2Instantiate: instance 'host': "
+            + message.format(home=home)) in lines
+    assert "Fatal Python error" not in done.stderr
 
 # -- the built binary --------------------------------------------------------------------
 

@@ -3,23 +3,26 @@
 `install` turns an unzipped pythonfmu FMU into one whose ``binaries/linux64/<model>.so``
 is a small C library (``guard.c`` plus tables generated from the declarations) that
 checks every FMI call, answers violations with fmi2Error and a log message naming the
-variable and what is allowed, and forwards valid calls to pythonfmu's library. It also
-makes the FMU loadable by hosts without Python: it depends on the builder's libpython
-(rpath), promotes it to global scope before pythonfmu's library is loaded, and points
-the embedded interpreter at the builder's Python where the host has not chosen one.
+variable and what is allowed, and forwards valid calls to pythonfmu's library.
 
-Environment variables read by the FMU when its host process has no Python running:
+It also makes the FMU usable by hosts without Python (``embedded_python.c``): at the
+first instantiation it starts an interpreter from an explicit configuration (PyConfig:
+isolated, no site, no signal handlers, no locale change, nothing written), after
+checking that the home holds a standard library, so that a bad runtime makes
+fmi2Instantiate return NULL with a message instead of ending the host. The home is the
+builder's Python, or for a standalone FMU (``install(..., standalone=True)``) the
+runtime bundled under ``resources/python``. The host's environment is never changed,
+and its ``PYTHONHOME`` / ``PYTHONPATH`` are ignored. Two variables are read:
 
 ``UVMS_COSIM_PYTHONHOME``
-    Used as PYTHONHOME, overriding everything else.
+    Replaces the home (a Python of the builder's version).
 ``UVMS_COSIM_PYTHONPATH``
-    Used as PYTHONPATH (must provide numpy), overriding everything else.
-``PYTHONHOME``, ``PYTHONPATH``
-    Honoured as set; each one unset gets the builder's value baked in at build time
-    (``sys.base_prefix``; the builder environment's site-packages).
+    Entries searched first (':'-separated).
 
-Inside a Python process (fmpy, libcosimpy) none of these is touched: the running
-interpreter is used, and it must be the same Python build as the builder's.
+Inside a Python process (fmpy, libcosimpy) the running interpreter is used; it must be
+the builder's Python version, else fmi2Instantiate returns NULL and says so. Each host
+thread that calls in gets a Python thread state kept across calls, and the GIL is
+released between calls.
 """
 
 from .build import FORWARD_SUFFIX, PythonEnvironment, compile_guard, generate_header, install

@@ -15,9 +15,12 @@ from pathlib import Path
 from ..declarations import Component
 
 HERE = Path(__file__).parent
-SOURCES = ("guard.c", "fmi2_abi.h")
+SOURCES = ("guard.c", "fmi2_abi.h", "embedded_python.c", "embedded_python.h")
 FORWARD_SUFFIX = "_pythonfmu"
 """pythonfmu's library is kept as ``binaries/linux64/<model>_pythonfmu.so``."""
+
+PYTHON_VERSION = f"{sys.version_info.major}.{sys.version_info.minor}"
+"""The Python version pythonfmu's binary and the guard are built for."""
 
 CFLAGS = ("-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
           "-Wall", "-Wextra", "-Werror")
@@ -31,20 +34,29 @@ _VARIABILITIES = {"fixed": "GUARD_FIXED", "tunable": "GUARD_TUNABLE"}
 
 @dataclass(frozen=True)
 class PythonEnvironment:
-    """The Python the FMU runs when its host has none loaded.
+    """The Python the FMU starts when its host runs none (``embedded_python.c``).
 
     Attributes
     ----------
-    home : PYTHONHOME, the prefix of the standard library.
-    path : PYTHONPATH entries, the site-packages that hold numpy.
-    libpython : the shared libpython the guard links to (an rpath points at its folder).
-    soname : its SONAME, the name it is promoted to global scope by.
+    home : the interpreter's home (sys.prefix): absolute, or for a standalone FMU
+        relative to its resources folder.
+    path : absolute module search path entries after the home's (numpy's site-packages).
+    libpython : the shared libpython: absolute, or relative to the home when standalone.
+    soname : its SONAME.
+    home_paths : the module search path entries inside the home, in order.
+    stdlib_probe : a file inside the home that only a complete standard library has,
+        checked before the interpreter is started.
+    standalone : True when the runtime is the FMU's own (then the guard does not link
+        libpython: it loads the bundled one by path).
     """
 
     home: str
     path: tuple[str, ...]
     libpython: Path
     soname: str
+    home_paths: tuple[str, ...]
+    stdlib_probe: str
+    standalone: bool = False
 
     @classmethod
     def current(cls) -> PythonEnvironment:
@@ -65,7 +77,26 @@ class PythonEnvironment:
                 "use a Python built with --enable-shared")
         paths = sysconfig.get_paths()
         site = tuple(dict.fromkeys(paths[k] for k in ("purelib", "platlib")))
-        return cls(sys.base_prefix, site, libpython, soname)
+        home = Path(sys.base_prefix)
+
+        def inside(path: str | None) -> str:
+            return Path(path or "").relative_to(home).as_posix()
+
+        stdlib = inside(paths["stdlib"])
+        version = f"{sys.version_info.major}{sys.version_info.minor}"
+        home_paths = (f"{Path(stdlib).parent.as_posix()}/python{version}.zip", stdlib,
+                      inside(sysconfig.get_config_var("DESTSHARED")))
+        return cls(str(home), site, libpython, soname, home_paths,
+                   f"{stdlib}/encodings/__init__.py")
+
+    @classmethod
+    def bundled(cls) -> PythonEnvironment:
+        """The runtime a standalone FMU carries (see `uvms_cosim.fmi.runtime`)."""
+        from .. import runtime
+
+        current = cls.current()
+        return cls(runtime.RUNTIME_DIR, (), Path(current.soname), current.soname,
+                   runtime.HOME_PATHS, runtime.STDLIB_ZIP, standalone=True)
 
 
 def _c_string(text: str) -> str:
@@ -136,7 +167,7 @@ def generate_header(component: Component, model_identifier: str, guid: str,
     component : the declarations; value reference k is ``component.variables[k]``.
     model_identifier : the FMU's modelIdentifier (names the forwarded library).
     guid : the GUID ``fmi2Instantiate`` must receive.
-    python : the interpreter to fall back on in hosts without Python.
+    python : the interpreter to start in hosts without Python.
     log_categories : the LogCategories of modelDescription.xml.
     can_get_and_set_state, can_serialize_state : the FMU-state capability flags.
 
@@ -157,10 +188,13 @@ def generate_header(component: Component, model_identifier: str, guid: str,
         f"#define GUARD_MODEL_IDENTIFIER {_c_string(model_identifier)}",
         f"#define GUARD_GUID {_c_string(guid)}",
         f"#define GUARD_FORWARD_LIBRARY {_c_string(model_identifier + FORWARD_SUFFIX + '.so')}",
+        f"#define GUARD_STANDALONE {int(python.standalone)}",
+        f"#define GUARD_PYTHON_VERSION {_c_string(PYTHON_VERSION)}",
         f"#define GUARD_PYTHONHOME {_c_string(python.home)}",
         f"#define GUARD_PYTHONPATH {_c_string(os.pathsep.join(python.path))}",
-        f"#define GUARD_LIBPYTHON_SONAME {_c_string(python.soname)}",
         f"#define GUARD_LIBPYTHON_PATH {_c_string(str(python.libpython))}",
+        f"#define GUARD_HOME_PATHS {', '.join(_c_string(p) for p in python.home_paths)}",
+        f"#define GUARD_STDLIB_PROBE {_c_string(python.stdlib_probe)}",
         f"#define GUARD_CAN_GET_AND_SET_FMU_STATE {int(can_get_and_set_state)}",
         f"#define GUARD_CAN_SERIALIZE_FMU_STATE {int(can_serialize_state)}",
         f"#define GUARD_N_VARIABLES {len(component.variables)}",
@@ -183,7 +217,8 @@ def compile_guard(header: str, output: Path, python: PythonEnvironment,
     ----------
     header : text of ``guard_model.h`` (see `generate_header`).
     output : path of the library to write.
-    python : where libpython is; the library depends on it through an rpath.
+    python : the interpreter; a library for the builder's Python depends on its
+        libpython through an rpath, a standalone one on no libpython.
     compiler : the C compiler to run.
 
     Raises
@@ -200,9 +235,15 @@ def compile_guard(header: str, output: Path, python: PythonEnvironment,
         (work / "guard_model.h").write_text(header, encoding="utf-8")
         # Relative names and a fixed working directory keep the temporary folder's
         # random name out of the binary.
-        command = [compiler, *CFLAGS, "-I.", "guard.c", "-o", "guard.so",
-                   "-Wl,-z,defs", "-Wl,--build-id=sha1", "-ldl", "-lpthread", "-lm",
-                   str(python.libpython), f"-Wl,-rpath,{python.libpython.parent}"]
+        include = sysconfig.get_paths()["include"]
+        command = [compiler, *CFLAGS, "-I.", f"-I{include}", "guard.c", "embedded_python.c",
+                   "-o", "guard.so", "-Wl,-z,defs", "-Wl,--build-id=sha1", "-ldl",
+                   "-lpthread", "-lm"]
+        if not python.standalone:
+            # Linked by name although only reached through dlsym, so that the loader
+            # finds the builder's libpython as this library's dependency.
+            command += ["-Wl,--no-as-needed", str(python.libpython),
+                        f"-Wl,-rpath,{python.libpython.parent}"]
         done = subprocess.run(command, cwd=work, capture_output=True, text=True,
                               env={**os.environ, "LC_ALL": "C"})
         if done.returncode != 0 or done.stderr.strip():
@@ -211,19 +252,24 @@ def compile_guard(header: str, output: Path, python: PythonEnvironment,
         shutil.copyfile(work / "guard.so", output)
 
 
-def install(fmu_dir: Path, component: Component, guid: str) -> None:
+def install(fmu_dir: Path, component: Component, guid: str, *,
+            standalone: bool = False) -> None:
     """Put the FMI guard in front of pythonfmu's binary in an unzipped FMU.
 
     ``binaries/linux64/<model>.so`` (pythonfmu's) becomes ``<model>_pythonfmu.so``, and
-    the guard, compiled for `component`, takes its name. Installing again rebuilds the
-    guard and keeps the forwarded library. The result depends only on the arguments,
-    the installed package and the building interpreter.
+    the guard, compiled for `component`, takes its name. The binaries of other
+    platforms (pythonfmu's win64 one, which no guard covers and nothing tests) are
+    removed. Installing again rebuilds the guard and keeps the forwarded library. The
+    result depends only on the arguments, the installed package and the building
+    interpreter.
 
     Parameters
     ----------
     fmu_dir : folder of an FMU built by pythonfmu, unzipped.
     component : the FMU's declarations, in value-reference order.
     guid : the GUID pythonfmu wrote into modelDescription.xml.
+    standalone : compile for the runtime bundled under ``resources/python`` (see
+        `uvms_cosim.fmi.runtime`, which puts it there) instead of the builder's Python.
 
     Raises
     ------
@@ -245,7 +291,7 @@ def install(fmu_dir: Path, component: Component, guid: str) -> None:
     forwarded = binaries / f"{md.model_identifier}{FORWARD_SUFFIX}.so"
     if not forwarded.exists() and not library.exists():
         raise FileNotFoundError(f"{library} does not exist")
-    python = PythonEnvironment.current()
+    python = PythonEnvironment.bundled() if standalone else PythonEnvironment.current()
     header = generate_header(component, md.model_identifier, guid, python,
                              log_categories=md.log_categories,
                              can_get_and_set_state=md.can_get_and_set_state,
@@ -256,3 +302,6 @@ def install(fmu_dir: Path, component: Component, guid: str) -> None:
         os.replace(library, forwarded)
     os.chmod(staged, 0o755)
     os.replace(staged, library)
+    for other in (fmu_dir / "binaries").iterdir():
+        if other.name != "linux64":
+            shutil.rmtree(other)

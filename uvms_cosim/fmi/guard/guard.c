@@ -22,6 +22,7 @@
 
 #define FMI2_EXPORT __attribute__((visibility("default")))
 #include "fmi2_abi.h"
+#include "embedded_python.h"
 
 enum { GUARD_REAL, GUARD_INTEGER, GUARD_BOOLEAN, GUARD_STRING };
 enum { GUARD_PARAMETER, GUARD_INPUT, GUARD_OUTPUT, GUARD_OTHER };
@@ -33,10 +34,6 @@ typedef struct {
 } guard_variable;
 
 #include "guard_model.h"
-
-/* Declared here rather than through Python.h: only this symbol is needed, to learn
- * whether the host process already runs an interpreter. */
-extern int Py_IsInitialized(void);
 
 static const char *const TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
 
@@ -50,21 +47,13 @@ static struct {
 } forward;
 #undef GUARD_DECLARE_POINTER
 
+/* A call into pythonfmu's library, from a thread that has a Python thread state. */
+#define INNER(function) (embedded_python_attach(), forward.function)
+
 static char binary_dir[PATH_MAX];
 static char load_error[PATH_MAX + 256];
 static int forward_loaded;
 static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
-
-/* Where the host did not choose a Python, use the builder's: PYTHONHOME for the
- * standard library, PYTHONPATH for numpy. UVMS_COSIM_* override both. */
-static void choose_environment(const char *name, const char *override, const char *built)
-{
-    const char *chosen = getenv(override);
-    if (chosen && *chosen)
-        setenv(name, chosen, 1);
-    else if (!getenv(name) || !*getenv(name))
-        setenv(name, built, 1);
-}
 
 __attribute__((constructor)) static void guard_on_load(void)
 {
@@ -75,18 +64,32 @@ __attribute__((constructor)) static void guard_on_load(void)
         if (slash)
             *slash = '\0';
     }
-    /* Inside a Python process (fmpy, libcosimpy) the interpreter is already set up and
-     * its environment must stay untouched; it is the same libpython, already global. */
-    if (Py_IsInitialized())
-        return;
-    choose_environment("PYTHONHOME", "UVMS_COSIM_PYTHONHOME", GUARD_PYTHONHOME);
-    choose_environment("PYTHONPATH", "UVMS_COSIM_PYTHONPATH", GUARD_PYTHONPATH);
-    /* libpython came in as our own dependency, so it is only in our local scope. Make
-     * it global: pythonfmu's library and numpy's extension modules are linked against
-     * no libpython and resolve the Py* symbols from the global scope. The handle is
-     * kept for the life of the process on purpose. */
-    if (!dlopen(GUARD_LIBPYTHON_SONAME, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD))
-        dlopen(GUARD_LIBPYTHON_PATH, RTLD_NOW | RTLD_GLOBAL);
+}
+
+/* The interpreter pythonfmu's library runs on: the host's, or one started from this
+ * FMU's runtime (GUARD_STANDALONE: bundled under resources/) or the builder's Python.
+ * UVMS_COSIM_PYTHONHOME replaces the home, UVMS_COSIM_PYTHONPATH is searched first. */
+static int start_python(char *error, size_t size)
+{
+    static const char *const home_paths[] = {GUARD_HOME_PATHS};
+    char home[PATH_MAX + 64], library[PATH_MAX + 128];
+    const char *chosen = getenv("UVMS_COSIM_PYTHONHOME");
+    if (chosen && *chosen)
+        snprintf(home, sizeof home, "%s", chosen);
+    else if (GUARD_STANDALONE)
+        snprintf(home, sizeof home, "%s/../../resources/%s", binary_dir, GUARD_PYTHONHOME);
+    else
+        snprintf(home, sizeof home, "%s", GUARD_PYTHONHOME);
+    if (GUARD_STANDALONE)
+        snprintf(library, sizeof library, "%s/%s", home, GUARD_LIBPYTHON_PATH);
+    else
+        snprintf(library, sizeof library, "%s", GUARD_LIBPYTHON_PATH);
+    const char *first = getenv("UVMS_COSIM_PYTHONPATH");
+    const embedded_python_setup setup = {
+        library, home, GUARD_STDLIB_PROBE, home_paths,
+        sizeof home_paths / sizeof *home_paths, GUARD_PYTHONPATH, first ? first : "",
+        GUARD_PYTHON_VERSION};
+    return embedded_python_start(&setup, error, size);
 }
 
 /* pythonfmu 0.7.0 releases its interpreter state twice at process exit: once by the
@@ -342,6 +345,8 @@ static char *resource_path(fmi2String location)
     return path;
 }
 
+static int live_instances;
+
 static void free_instance(instance_t *g)
 {
     g->magic = 0;
@@ -352,7 +357,7 @@ static void free_instance(instance_t *g)
 
 static fmi2Component instantiate_forward(instance_t *g)
 {
-    return forward.fmi2Instantiate(g->name, fmi2CoSimulation, GUARD_GUID, g->resources,
+    return INNER(fmi2Instantiate)(g->name, fmi2CoSimulation, GUARD_GUID, g->resources,
                                    &g->to_forward, g->visible, fmi2True);
 }
 
@@ -399,6 +404,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                g->name, fmuResourceLocation ? fmuResourceLocation : "(null)");
         goto fail;
     }
+    char python_error[2 * PATH_MAX + 512];
+    if (start_python(python_error, sizeof python_error)) {
+        report(g, fmi2Error, "fmi2Instantiate: instance '%s': %s", g->name, python_error);
+        goto fail;
+    }
+    report(g, fmi2OK, "fmi2Instantiate: instance '%s' runs on %s", g->name,
+           embedded_python_origin());
     if (!load_forward()) {
         report(g, fmi2Error, "fmi2Instantiate: instance '%s': %s", g->name, load_error);
         goto fail;
@@ -413,6 +425,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         goto fail;
     }
     g->state = INSTANTIATED;
+    __atomic_add_fetch(&live_instances, 1, __ATOMIC_SEQ_CST);
     return g;
 fail:
     free_instance(g);
@@ -427,8 +440,12 @@ void fmi2FreeInstance(fmi2Component c)
     /* A broken pythonfmu instance is deliberately leaked: freeing it releases its
      * Python objects a second time. */
     if (!g->inner_broken)
-        forward.fmi2FreeInstance(g->inner);
+        INNER(fmi2FreeInstance)(g->inner);
     free_instance(g);
+    /* The last instance gone: this thread's Python state goes too (other threads'
+     * go when they end, or when they free the last instance). */
+    if (!__atomic_sub_fetch(&live_instances, 1, __ATOMIC_SEQ_CST))
+        embedded_python_detach();
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
@@ -447,7 +464,7 @@ fmi2Status fmi2Reset(fmi2Component c)
         g->inner = fresh;
         g->inner_broken = 0;
     } else {
-        status = forwarded(g, "fmi2Reset", forward.fmi2Reset(g->inner));
+        status = forwarded(g, "fmi2Reset", INNER(fmi2Reset)(g->inner));
         if (status > fmi2Warning)
             return status;
     }
@@ -517,7 +534,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
         return reject(g, "fmi2SetupExperiment: tolerance %g must be finite and > 0",
                       tolerance);
     fmi2Status status = forwarded(g, "fmi2SetupExperiment",
-                                  forward.fmi2SetupExperiment(g->inner, toleranceDefined,
+                                  INNER(fmi2SetupExperiment)(g->inner, toleranceDefined,
                                                               tolerance, startTime,
                                                               stopTimeDefined, stopTime));
     if (status <= fmi2Warning) {
@@ -540,7 +557,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
         return reject(g, "fmi2EnterInitializationMode: fmi2SetupExperiment must be called "
                          "first (state instantiated)");
     fmi2Status status = forwarded(g, "fmi2EnterInitializationMode",
-                                  forward.fmi2EnterInitializationMode(g->inner));
+                                  INNER(fmi2EnterInitializationMode)(g->inner));
     if (status <= fmi2Warning)
         g->state = INITIALIZATION_MODE;
     return status;
@@ -554,7 +571,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     if (!allowed(g, "fmi2ExitInitializationMode", S(INITIALIZATION_MODE)))
         return fmi2Error;
     fmi2Status status = forwarded(g, "fmi2ExitInitializationMode",
-                                  forward.fmi2ExitInitializationMode(g->inner));
+                                  INNER(fmi2ExitInitializationMode)(g->inner));
     if (status <= fmi2Warning)
         g->state = STEP_COMPLETE;
     return status;
@@ -581,7 +598,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return reject(g, "fmi2DoStep: the step from %.17g by %.17g passes the stopTime "
                          "%.17g given to fmi2SetupExperiment", t, h, g->stop);
     fmi2Status status = forwarded(g, "fmi2DoStep",
-                                  forward.fmi2DoStep(g->inner, t, h,
+                                  INNER(fmi2DoStep)(g->inner, t, h,
                                                      noSetFMUStatePriorToCurrentPoint));
     if (status <= fmi2Warning) {
         /* Anchored to the host's time, which was just checked against ours, so that
@@ -609,7 +626,7 @@ fmi2Status fmi2Terminate(fmi2Component c)
         return fmi2Error;
     if (!allowed(g, "fmi2Terminate", S(STEP_COMPLETE) | S(STEP_FAILED)))
         return fmi2Error;
-    fmi2Status status = forwarded(g, "fmi2Terminate", forward.fmi2Terminate(g->inner));
+    fmi2Status status = forwarded(g, "fmi2Terminate", INNER(fmi2Terminate)(g->inner));
     if (status <= fmi2Warning)
         g->state = TERMINATED;
     return status;
@@ -697,7 +714,7 @@ static fmi2Status check_set(instance_t *g, const char *function, int type,
             return fmi2Error; \
         if (!nvr) \
             return fmi2OK; \
-        return forwarded(g, "fmi2Get" #Name, forward.fmi2Get##Name(g->inner, vr, nvr, value)); \
+        return forwarded(g, "fmi2Get" #Name, INNER(fmi2Get##Name)(g->inner, vr, nvr, value)); \
     }
 
 #define GUARD_SET(Name, TYPE, ctype) \
@@ -711,7 +728,7 @@ static fmi2Status check_set(instance_t *g, const char *function, int type,
             return fmi2Error; \
         if (!nvr) \
             return fmi2OK; \
-        return forwarded(g, "fmi2Set" #Name, forward.fmi2Set##Name(g->inner, vr, nvr, value)); \
+        return forwarded(g, "fmi2Set" #Name, INNER(fmi2Set##Name)(g->inner, vr, nvr, value)); \
     }
 
 GUARD_GET(Real, GUARD_REAL, fmi2Real)
@@ -879,10 +896,10 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
     if (!s && !(s = calloc(1, sizeof *s)))
         return reject(g, "fmi2GetFMUstate: out of memory");
     if (s->inner)
-        forward.fmi2FreeFMUstate(g->inner, &s->inner);  /* pythonfmu overwrites, not updates */
+        INNER(fmi2FreeFMUstate)(g->inner, &s->inner);  /* pythonfmu overwrites, not updates */
     s->inner = NULL;
     fmi2Status status = forwarded(g, "fmi2GetFMUstate",
-                                  forward.fmi2GetFMUstate(g->inner, &s->inner));
+                                  INNER(fmi2GetFMUstate)(g->inner, &s->inner));
     if (status > fmi2Warning) {
         if (!*state)
             free(s);
@@ -907,7 +924,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
     if (!s)
         return reject(g, "fmi2SetFMUstate: not a state of this FMU");
     fmi2Status status = forwarded(g, "fmi2SetFMUstate",
-                                  forward.fmi2SetFMUstate(g->inner, s->inner));
+                                  INNER(fmi2SetFMUstate)(g->inner, s->inner));
     if (status <= fmi2Warning) {
         g->state = s->state;
         g->experiment_set = s->experiment_set;
@@ -933,7 +950,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
     fmi2Status status = fmi2OK;
     if (!g->inner_broken && s->inner)
         status = forwarded(g, "fmi2FreeFMUstate",
-                           forward.fmi2FreeFMUstate(g->inner, &s->inner));
+                           INNER(fmi2FreeFMUstate)(g->inner, &s->inner));
     s->magic = 0;
     free(s);
     *state = NULL;
@@ -954,7 +971,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
         return reject(g, "fmi2SerializedFMUstateSize: not a state of this FMU, or size is NULL");
     size_t inner_size = 0;
     fmi2Status status = forwarded(g, "fmi2SerializedFMUstateSize",
-                                  forward.fmi2SerializedFMUstateSize(g->inner, s->inner,
+                                  INNER(fmi2SerializedFMUstateSize)(g->inner, s->inner,
                                                                      &inner_size));
     if (status > fmi2Warning)
         return status;
@@ -982,7 +999,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state,
     if (header < 0 || (size_t)header + 1 > size)
         return reject(g, "fmi2SerializeFMUstate: buffer of %zu bytes is too small", size);
     return forwarded(g, "fmi2SerializeFMUstate",
-                     forward.fmi2SerializeFMUstate(g->inner, s->inner,
+                     INNER(fmi2SerializeFMUstate)(g->inner, s->inner,
                                                    serializedState + header + 1,
                                                    size - (size_t)header - 1));
 }
@@ -1009,7 +1026,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     read.state = (state_t)phase;
     size_t header = (size_t)(end - serializedState) + 1;
     fmi2Status status = forwarded(g, "fmi2DeSerializeFMUstate",
-                                  forward.fmi2DeSerializeFMUstate(g->inner,
+                                  INNER(fmi2DeSerializeFMUstate)(g->inner,
                                                                   serializedState + header,
                                                                   size - header, &read.inner));
     if (status > fmi2Warning)

@@ -1,0 +1,254 @@
+/* The interpreter behind pythonfmu's library (see embedded_python.h).
+ *
+ * libpython is reached only through dlsym, never linked by name, so that one binary
+ * can use the host's interpreter or load a runtime by path (the one bundled in a
+ * standalone FMU) and can tell a missing runtime through the host's logger. Python.h
+ * is included for the types and signatures only.
+ *
+ * The interpreter started here is configured through PyConfig alone: isolated, UTF-8,
+ * no site, no signal handlers, no locale change, no bytecode written. The process
+ * environment is neither read for Python's variables (PYTHONHOME, PYTHONPATH ...) nor
+ * changed.
+ */
+#define _GNU_SOURCE
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <dlfcn.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "embedded_python.h"
+
+#define PYTHON_FUNCTIONS(X) \
+    X(Py_IsInitialized) X(Py_GetVersion) X(PyPreConfig_InitIsolatedConfig) \
+    X(Py_PreInitialize) X(PyConfig_InitIsolatedConfig) X(PyConfig_SetBytesString) \
+    X(PyWideStringList_Append) X(Py_InitializeFromConfig) X(PyConfig_Clear) \
+    X(PyStatus_Exception) X(Py_DecodeLocale) X(PyMem_RawFree) X(PyEval_SaveThread) \
+    X(PyEval_RestoreThread) X(PyGILState_GetThisThreadState) X(PyGILState_Ensure) \
+    X(PyThreadState_Clear) X(PyThreadState_DeleteCurrent)
+
+#define DECLARE_POINTER(name) __typeof__(&name) name;
+static struct {
+    PYTHON_FUNCTIONS(DECLARE_POINTER)
+} py;
+#undef DECLARE_POINTER
+
+static pthread_mutex_t start_lock = PTHREAD_MUTEX_INITIALIZER;
+static int started;            /* 1 once an interpreter is available */
+static int start_failed;       /* 1 when a failed start left a half-initialised runtime */
+static char start_error[1024]; /* the outcome told to every later caller */
+static char origin[1200];
+
+/* The thread states created here, one per host thread, released when the thread ends. */
+static pthread_key_t state_key;
+static __thread int thread_attached;
+
+static void release_state(PyThreadState *state)
+{
+    py.PyEval_RestoreThread(state);
+    py.PyThreadState_Clear(state);
+    py.PyThreadState_DeleteCurrent();  /* also releases the GIL */
+}
+
+static void release_state_at_thread_end(void *state)
+{
+    /* After the host finalised its interpreter, the state is gone already. */
+    if (state && py.Py_IsInitialized())
+        release_state(state);
+}
+
+static int resolve(void *library, const char *where, char *error, size_t size)
+{
+#define RESOLVE(name) \
+    if (!(*(void **)&py.name = dlsym(library, #name))) { \
+        snprintf(error, size, "%s has no %s", where, #name); \
+        return -1; \
+    }
+    PYTHON_FUNCTIONS(RESOLVE)
+#undef RESOLVE
+    return 0;
+}
+
+static int is_file(const char *path)
+{
+    struct stat s;
+    return !stat(path, &s) && S_ISREG(s.st_mode);
+}
+
+static int is_directory(const char *path)
+{
+    struct stat s;
+    return !stat(path, &s) && S_ISDIR(s.st_mode);
+}
+
+/* Appends the ':'-separated absolute entries of `list` to the module search path. */
+static PyStatus append_list(PyConfig *config, const char *list)
+{
+    PyStatus status = {0};
+    const char *p = list;
+    while (p && *p) {
+        const char *end = strchr(p, ':');
+        size_t n = end ? (size_t)(end - p) : strlen(p);
+        if (n) {
+            char entry[PATH_MAX];
+            snprintf(entry, sizeof entry, "%.*s", (int)n, p);
+            wchar_t *wide = py.Py_DecodeLocale(entry, NULL);
+            if (!wide)
+                return (PyStatus){._type = 1, .func = "append_list",
+                                  .err_msg = "a module search path entry is not UTF-8"};
+            status = py.PyWideStringList_Append(&config->module_search_paths, wide);
+            py.PyMem_RawFree(wide);
+            if (py.PyStatus_Exception(status))
+                return status;
+        }
+        p = end ? end + 1 : NULL;
+    }
+    return status;
+}
+
+static PyStatus configure(PyConfig *config, const embedded_python_setup *setup)
+{
+    PyStatus status = py.PyConfig_SetBytesString(config, &config->home, setup->home);
+    if (py.PyStatus_Exception(status))
+        return status;
+    config->site_import = 0;
+    config->install_signal_handlers = 0;
+    config->write_bytecode = 0;  /* never write into the FMU's or the builder's folders */
+    config->module_search_paths_set = 1;
+    if (py.PyStatus_Exception(status = append_list(config, setup->first_paths)))
+        return status;
+    for (size_t k = 0; k < setup->n_home_paths; k++) {
+        char entry[PATH_MAX];
+        snprintf(entry, sizeof entry, "%s/%s", setup->home, setup->home_paths[k]);
+        if (py.PyStatus_Exception(status = append_list(config, entry)))
+            return status;
+    }
+    return append_list(config, setup->extra_paths);
+}
+
+static int start_here(const embedded_python_setup *setup, char *error, size_t size)
+{
+    char probe[PATH_MAX];
+    snprintf(probe, sizeof probe, "%s/%s", setup->home, setup->stdlib_probe);
+    if (!is_directory(setup->home)) {
+        snprintf(error, size, "the Python home '%s' is not a folder", setup->home);
+        return -1;
+    }
+    if (!is_file(probe)) {
+        snprintf(error, size, "the Python home '%s' holds no Python %s standard library "
+                              "(%s/%s is missing)", setup->home, setup->version, setup->home,
+                 setup->stdlib_probe);
+        return -1;
+    }
+    void *library = dlopen(setup->library, RTLD_NOW | RTLD_GLOBAL);
+    if (!library) {
+        snprintf(error, size, "cannot load the Python runtime: %s", dlerror());
+        return -1;
+    }
+    if (resolve(library, setup->library, error, size))
+        return -1;
+
+    PyPreConfig preconfig;
+    py.PyPreConfig_InitIsolatedConfig(&preconfig);
+    preconfig.utf8_mode = 1;  /* file names as UTF-8 whatever the host's locale */
+    PyStatus status = py.Py_PreInitialize(&preconfig);
+    if (!py.PyStatus_Exception(status)) {
+        PyConfig config;
+        py.PyConfig_InitIsolatedConfig(&config);
+        status = configure(&config, setup);
+        if (!py.PyStatus_Exception(status)) {
+            status = py.Py_InitializeFromConfig(&config);
+            start_failed = py.PyStatus_Exception(status);
+        }
+        py.PyConfig_Clear(&config);
+    }
+    if (py.PyStatus_Exception(status)) {
+        snprintf(error, size, "the Python runtime at '%s' did not start: %s%s%s", setup->home,
+                 status.func ? status.func : "", status.func ? ": " : "",
+                 status.err_msg ? status.err_msg : "unknown error");
+        return -1;
+    }
+    /* This thread keeps its state (it is the interpreter's main one); the GIL is
+     * released until a call needs it. */
+    py.PyEval_SaveThread();
+    thread_attached = 1;
+    snprintf(origin, sizeof origin, "Python %.*s started from %s",
+             (int)strcspn(py.Py_GetVersion(), " "), py.Py_GetVersion(), setup->home);
+    return 0;
+}
+
+/* The host's interpreter, when the host process runs one of the right version. */
+static int use_host(const embedded_python_setup *setup, int *used, char *error, size_t size)
+{
+    __typeof__(&Py_IsInitialized) host_is_initialized = dlsym(RTLD_DEFAULT,
+                                                              "Py_IsInitialized");
+    *used = 0;
+    if (!host_is_initialized || !host_is_initialized())
+        return 0;
+    if (resolve(RTLD_DEFAULT, "the host's Python", error, size))
+        return -1;
+    const char *version = py.Py_GetVersion();
+    size_t n = strlen(setup->version);
+    if (strncmp(version, setup->version, n) || version[n] != '.') {
+        snprintf(error, size, "the host process runs Python %.*s, and this FMU's Python "
+                              "model needs Python %s", (int)strcspn(version, " "), version,
+                 setup->version);
+        return -1;
+    }
+    snprintf(origin, sizeof origin, "the host's Python %.*s", (int)strcspn(version, " "),
+             version);
+    *used = 1;
+    return 0;
+}
+
+int embedded_python_start(const embedded_python_setup *setup, char *error, size_t size)
+{
+    pthread_mutex_lock(&start_lock);
+    if (!started && !start_failed) {
+        int used;
+        start_error[0] = '\0';
+        int failed = use_host(setup, &used, start_error, sizeof start_error);
+        if (!failed && !used)
+            failed = start_here(setup, start_error, sizeof start_error);
+        if (!failed && pthread_key_create(&state_key, release_state_at_thread_end)) {
+            snprintf(start_error, sizeof start_error, "no thread-specific key is left");
+            failed = 1;
+        }
+        started = !failed;
+    }
+    int ok = started;
+    if (!ok)
+        snprintf(error, size, "%s", start_error);
+    pthread_mutex_unlock(&start_lock);
+    return ok ? 0 : -1;
+}
+
+const char *embedded_python_origin(void) { return started ? origin : ""; }
+
+void embedded_python_attach(void)
+{
+    if (thread_attached)
+        return;
+    /* A host thread that runs Python code has its own state; pythonfmu uses it. */
+    if (!py.PyGILState_GetThisThreadState()) {
+        py.PyGILState_Ensure();
+        pthread_setspecific(state_key, py.PyEval_SaveThread());
+    }
+    thread_attached = 1;
+}
+
+void embedded_python_detach(void)
+{
+    if (!thread_attached)
+        return;
+    PyThreadState *state = pthread_getspecific(state_key);
+    if (state) {
+        pthread_setspecific(state_key, NULL);
+        release_state(state);
+    }
+    thread_attached = 0;
+}
