@@ -32,12 +32,17 @@ class CommandError(Exception):
 
 
 # --------------------------------------------------------------------------- FMUs
-def build_command(out: Path) -> int:
-    """``uvms-cosim build``: build every built-in FMU into ``out``."""
+STANDALONE_FMU_DIR = Path("build/fmus-standalone")
+
+
+def build_command(out: Path, standalone: bool = False) -> int:
+    """``uvms-cosim build``: build every built-in FMU into ``out``; the paths go to
+    stdout, each FMU's size to stderr."""
     from .fmi.build import build_fmus
 
-    for path in build_fmus(Path(out)):
+    for path in build_fmus(Path(out), standalone=standalone):
         print(path)
+        print(f"{path.name}: {path.stat().st_size / 1e6:.1f} MB", file=sys.stderr)
     return 0
 
 
@@ -263,8 +268,12 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("build", help="build the FMUs",
                        description="Build every built-in FMU.")
-    p.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, metavar="DIR",
-                   help="output folder (default: build/fmus)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default: build/fmus, or build/fmus-standalone "
+                        "with --standalone)")
+    p.add_argument("--standalone", action="store_true",
+                   help="each FMU carries its own Python runtime and numpy, to run where "
+                        "no Python is installed")
     _validate_parser(sub)
     _export_ssp_parser(sub)
     _sweep_parser(sub)
@@ -397,7 +406,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "build":
-            return build_command(args.out)
+            default = STANDALONE_FMU_DIR if args.standalone else DEFAULT_FMU_DIR
+            return build_command(args.out or default, args.standalone)
         if args.command == "validate":
             return validate_command(args.fmus, args.fmu_dir)
         if args.command == "export-ssp":

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from .declarations import COMPONENTS, Component
 from .model_description import COSIMULATION_OPTIONS, finalize
+from .runtime import Runtime
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 """The uvms_cosim package folder whose modules are copied into the FMUs."""
@@ -115,11 +116,13 @@ def _stage(name: str, stage: Path) -> Path:
     return script
 
 
-def install_guard(fmu_dir: Path, component: Component, guid: str) -> bool:
+def install_guard(fmu_dir: Path, component: Component, guid: str, *,
+                  standalone: bool = False) -> bool:
     """Install the compiled FMI guard layer into an unzipped FMU, if it is available.
 
     The guard (``uvms_cosim.fmi.guard.install``) renames pythonfmu's
-    ``binaries/linux64/<model>.so`` and puts its own ``<model>.so`` in its place.
+    ``binaries/linux64/<model>.so`` and puts its own ``<model>.so`` in its place;
+    ``standalone`` compiles it for the runtime bundled in the FMU.
 
     Returns
     -------
@@ -136,7 +139,7 @@ def install_guard(fmu_dir: Path, component: Component, guid: str) -> bool:
         if err.name != f"{__package__}.guard":
             raise
         return False
-    guard.install(fmu_dir, component, guid)
+    guard.install(fmu_dir, component, guid, standalone=standalone)
     return True
 
 
@@ -166,17 +169,24 @@ def _forget_staged_modules(slave: str, before_modules: set[str], before_path: li
     sys.path[:] = before_path
 
 
-def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = True) -> Path:
+def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = True,
+              runtime: Runtime | None = None) -> Path:
     """Build FMU ``name`` into ``out_dir`` and return the path of ``<name>.fmu``.
 
     ``guard=False`` leaves pythonfmu's binary unwrapped even when the FMI guard layer
-    is available (to tell a problem of the guard from one of the slave).
+    is available (to tell a problem of the guard from one of the slave). With a
+    ``runtime``, the FMU is standalone: it carries that Python runtime and its guard
+    starts it (see `uvms_cosim.fmi.runtime`).
 
     Raises
     ------
     KeyError
         For a name that is not in ``declarations.COMPONENTS``.
+    ValueError
+        For a standalone FMU without the guard, which is what starts its runtime.
     """
+    if runtime is not None and not guard:
+        raise ValueError(f"{name}: a standalone FMU needs the FMI guard")
     from pythonfmu import FmuBuilder  # imported here: the FMUs never need the builder
 
     component = COMPONENTS[name]
@@ -207,7 +217,9 @@ def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = Tr
         # The FMI guard hook: the only place where the unzipped FMU is modified after
         # the model description is final and before it is zipped again.
         if guard:
-            install_guard(unzipped, component, guid)
+            install_guard(unzipped, component, guid, standalone=runtime is not None)
+        if runtime is not None:
+            runtime.install(unzipped)
         target = out_dir / f"{name}.fmu"
         _zip_dir(unzipped, target)
     return target
@@ -220,7 +232,7 @@ def _guid(xml: bytes) -> str:
 
 
 def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None = None,
-               *, guard: bool = True) -> list[Path]:
+               *, guard: bool = True, standalone: bool = False) -> list[Path]:
     """Build the FMUs ``names`` (default: all four) into ``out_dir``.
 
     Parameters
@@ -228,6 +240,7 @@ def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None =
     out_dir : destination folder, created if missing.
     names : model names from ``declarations.COMPONENTS``; None builds every FMU.
     guard : install the FMI guard layer when it is available (see :func:`build_fmu`).
+    standalone : give each FMU its own Python runtime (see :func:`build_fmu`).
 
     Returns
     -------
@@ -238,8 +251,9 @@ def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None =
     if unknown:
         raise KeyError(f"unknown FMU(s) {unknown}; known: {list(COMPONENTS)}")
     if not _builder_has_binaries():
-        return _build_in_subprocess(Path(out_dir), selected, guard)
-    return [build_fmu(name, out_dir, guard=guard) for name in selected]
+        return _build_in_subprocess(Path(out_dir), selected, guard, standalone)
+    bundled = Runtime() if standalone else None  # shared: each module compiled once
+    return [build_fmu(name, out_dir, guard=guard, runtime=bundled) for name in selected]
 
 
 def _builder_has_binaries() -> bool:
@@ -255,13 +269,16 @@ def _builder_has_binaries() -> bool:
     return FmuBuilder.has_binary()
 
 
-def _build_in_subprocess(out_dir: Path, names: list[str], guard: bool) -> list[Path]:
+def _build_in_subprocess(out_dir: Path, names: list[str], guard: bool,
+                         standalone: bool = False) -> list[Path]:
     """Run :func:`build_fmus` in a fresh interpreter, where the installed pythonfmu loads."""
     code = (
         "import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
-        "build_fmus(Path(sys.argv[1]), sys.argv[3:], guard=sys.argv[2] == 'guard')"
+        "build_fmus(Path(sys.argv[1]), sys.argv[3:], guard=sys.argv[2] != 'no-guard', "
+        "standalone=sys.argv[2] == 'standalone')"
     )
-    args = [sys.executable, "-c", code, str(out_dir), "guard" if guard else "no-guard", *names]
+    mode = "standalone" if standalone else "guard" if guard else "no-guard"
+    args = [sys.executable, "-c", code, str(out_dir), mode, *names]
     done = subprocess.run(args, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"building {names} failed:\n{done.stderr.strip()}")

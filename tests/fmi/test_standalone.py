@@ -1,0 +1,200 @@
+"""Standalone FMUs: each carries its own Python runtime and runs where no Python is
+installed, with the same outputs as the normal build."""
+
+from __future__ import annotations
+
+import glob
+import shlex
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from uvms_cosim.fmi import runtime
+from uvms_cosim.fmi.declarations import COMPONENTS
+
+pytestmark = [pytest.mark.fmi, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parents[2]
+GUARD_DIR = REPO / "uvms_cosim" / "fmi" / "guard"
+HOST_SOURCE = REPO / "tests" / "c_host" / "host.c"
+
+_BUILD = ("import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
+          "build_fmus(Path(sys.argv[1]), standalone=True)")
+
+
+def python_installations() -> list[str]:
+    """Every folder that holds a Python of this machine, the running venv included."""
+    found = {sys.prefix, sys.base_prefix, *glob.glob("/usr/lib/python3*"),
+             *glob.glob("/usr/local/lib/python3*")}
+    pyenv = Path.home() / ".pyenv"
+    if pyenv.is_dir():
+        found = {p for p in found if not p.startswith(str(pyenv))} | {str(pyenv)}
+    return sorted(p for p in found if Path(p).is_dir())
+
+
+def _can_hide() -> bool:
+    return subprocess.run(["unshare", "-m", "true"], capture_output=True).returncode == 0
+
+
+needs_namespace = pytest.mark.skipif(not _can_hide(),
+                                     reason="needs unshare -m (root) to hide Python")
+
+
+@pytest.fixture(scope="module")
+def standalone(tmp_path_factory) -> dict[str, Path]:
+    """The four standalone FMUs, built in a child process, unzipped."""
+    out = tmp_path_factory.mktemp("standalone")
+    subprocess.run([sys.executable, "-c", _BUILD, str(out / "fmus")], check=True,
+                   capture_output=True, timeout=900)
+    unzipped = {}
+    for name in COMPONENTS:
+        unzipped[name] = out / name
+        with zipfile.ZipFile(out / "fmus" / f"{name}.fmu") as z:
+            z.extractall(unzipped[name])
+    return unzipped
+
+
+@pytest.fixture(scope="module")
+def normal(fmus, tmp_path_factory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("normal")
+    unzipped = {}
+    for name, fmu in fmus.items():
+        unzipped[name] = out / name
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(unzipped[name])
+    return unzipped
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory) -> Path:
+    # Outside the venv and the Python installations, which the tests hide.
+    out = tmp_path_factory.mktemp("c_host") / "host"
+    subprocess.run(["gcc", "-std=gnu11", "-O2", "-Wall", "-Wextra", "-Werror",
+                    f"-I{GUARD_DIR}", str(HOST_SOURCE), "-o", str(out), "-ldl", "-lm"],
+                   check=True, capture_output=True, text=True)
+    return out
+
+
+def host_arguments(fmu_dir: Path, name: str) -> list[str]:
+    """C host arguments that run FMU `name` for 1 s at 1 ms with non-zero inputs and
+    print every Real output."""
+    guid = ET.parse(fmu_dir / "modelDescription.xml").getroot().get("guid")
+    component = COMPONENTS[name]
+    settings, outputs = [], []
+    for vr, v in enumerate(component.variables):
+        if v.causality == "input" and v.type == "Real":
+            settings += ["-r", f"{vr}={0.05 * (1 + vr % 5)!r}"]
+        elif v.causality == "output" and v.type == "Real":
+            outputs.append(str(vr))
+    return [str(fmu_dir / "binaries" / "linux64" / f"{name}.so"),
+            (fmu_dir / "resources").as_uri(), guid, *settings, "-h", "0.001", "-T", "1",
+            "-o", ",".join(outputs)]
+
+
+def run_without_python(command: list[str], extra_env: dict[str, str] | None = None
+                       ) -> subprocess.CompletedProcess:
+    """`command` with every Python installation hidden (tmpfs over each) and a clean
+    environment; prints "no python" first when the machine's python3 cannot start."""
+    mounts = "; ".join(f"mount -t tmpfs none {shlex.quote(p)}" for p in python_installations())
+    env = " ".join(shlex.quote(f"{k}={v}") for k, v in (extra_env or {}).items())
+    script = (f"set -e; {mounts}; "
+              "if ! env -i PATH=/usr/bin:/bin python3 -c 'import encodings' 2>/dev/null; "
+              "then echo 'no python' >&2; fi; "
+              f"exec env -i PATH=/usr/bin:/bin {env} {shlex.join(command)}")
+    return subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True,
+                          text=True, timeout=300)
+
+
+@needs_namespace
+@pytest.mark.parametrize("name", list(COMPONENTS))
+def test_standalone_fmu_runs_without_python_like_the_normal_build(standalone, normal, c_host,
+                                                                  name):
+    hidden = run_without_python([str(c_host), *host_arguments(standalone[name], name)])
+    assert hidden.returncode == 0, hidden.stderr
+    assert hidden.stderr.startswith("no python\n"), hidden.stderr
+    reference = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", str(c_host),
+                                *host_arguments(normal[name], name)],
+                               capture_output=True, text=True, timeout=300)
+    assert reference.returncode == 0, reference.stderr
+    assert hidden.stdout == reference.stdout
+    assert len(hidden.stdout.splitlines()) == 1002  # header, t = 0 and 1000 steps
+
+
+@needs_namespace
+def test_standalone_log_says_it_runs_its_own_runtime(standalone, c_host):
+    fmu = standalone["PDController"]
+    done = run_without_python([str(c_host), *host_arguments(fmu, "PDController"), "-l",
+                               "-T", "0.01"])
+    assert done.returncode == 0, done.stderr
+    home = fmu / "binaries" / "linux64" / ".." / ".." / "resources" / runtime.RUNTIME_DIR
+    assert (f"fmi2Instantiate: instance 'host' runs on Python "
+            f"{'.'.join(map(str, sys.version_info[:3]))} started from {home}\n") in done.stderr
+
+
+@needs_namespace
+def test_damaged_bundled_runtime_gives_null_and_a_message(standalone, c_host, tmp_path):
+    import shutil
+
+    fmu = tmp_path / "PDController"
+    shutil.copytree(standalone["PDController"], fmu)
+    stdlib = fmu / "resources" / runtime.RUNTIME_DIR / runtime.STDLIB_ZIP
+    stdlib.write_bytes(stdlib.read_bytes()[:1000])  # truncated: no central directory
+    done = run_without_python([str(c_host), *host_arguments(fmu, "PDController")])
+    lines = done.stderr.splitlines()
+    assert done.returncode == 1, done.stderr
+    assert lines[-1] == "host: fmi2Instantiate returned NULL"
+    home = fmu / "binaries" / "linux64" / ".." / ".." / "resources" / runtime.RUNTIME_DIR
+    assert (f"[Error] host (logStatusError): fmi2Instantiate: instance 'host': the Python "
+            f"runtime at '{home}' did not start: init_fs_encoding: failed to get the Python "
+            "codec of the filesystem encoding") in lines
+    stdlib.unlink()
+    done = run_without_python([str(c_host), *host_arguments(fmu, "PDController")])
+    assert done.returncode == 1
+    assert (f"fmi2Instantiate: instance 'host': the Python home '{home}' holds no Python "
+            f"{runtime.VERSION} standard library ({home}/{runtime.STDLIB_ZIP} is missing)"
+            in done.stderr)
+
+
+def test_archive_holds_the_runtime_its_licences_and_only_linux64(standalone):
+    for name, fmu in standalone.items():
+        home = fmu / "resources" / runtime.RUNTIME_DIR
+        assert sorted(p.name for p in (fmu / "binaries").iterdir()) == ["linux64"], name
+        with zipfile.ZipFile(home / runtime.STDLIB_ZIP) as z:
+            assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_STORED}
+            assert "encodings/__init__.pyc" in z.namelist()
+            assert not any(n.endswith(".py") for n in z.namelist())
+        assert (home / "site-packages" / "numpy" / "__init__.pyc").is_file()
+        assert not (home / "site-packages" / "numpy" / "_core" / "tests").exists()
+        licenses = fmu / "documentation" / "licenses"
+        assert "Python Software Foundation" in (licenses / "CPython" / "LICENSE.txt"
+                                                ).read_text()
+        numpy_licence = (licenses / "numpy" / "LICENSE.txt").read_text()
+        assert "OpenBLAS" in numpy_licence  # the licences of what the numpy wheel bundles
+        size = (fmu.parent / "fmus" / f"{name}.fmu").stat().st_size
+        assert size < 40e6, f"{name}.fmu is {size / 1e6:.1f} MB"
+
+
+def test_normal_build_leaves_out_other_platforms(normal):
+    for name, fmu in normal.items():
+        assert sorted(p.name for p in (fmu / "binaries").iterdir()) == ["linux64"], name
+
+
+def test_paper_loop_on_standalone_fmus_in_a_python_host(standalone, fmus, tmp_path):
+    """In a Python host of the build's version the FMUs share its interpreter: the
+    paper run through them is the normal build's, bit for bit."""
+    results = {}
+    for label, fmu_dir in (("standalone", next(iter(standalone.values())).parent / "fmus"),
+                           ("normal", next(iter(fmus.values())).parent)):
+        out = tmp_path / label
+        done = subprocess.run([sys.executable, "-m", "uvms_cosim", "run",
+                               str(REPO / "scenarios" / "paper-nn.toml"),
+                               "--no-figures", "--quiet", "--fmu-dir", str(fmu_dir),
+                               "--out", str(out)], capture_output=True, text=True,
+                              timeout=600)
+        assert done.returncode == 0, done.stderr
+        results[label] = (out / "results.csv").read_bytes()
+    assert results["standalone"] == results["normal"]
