@@ -543,6 +543,51 @@ def test_python_host_shares_its_interpreter_and_says_so(toy):
     slave.freeInstance()
 
 
+OTHER_PYTHON_HOST = r"""
+import ctypes, sys
+library, guid, resources = sys.argv[1:]
+fmu = ctypes.CDLL(library)
+# The guard logs "%s" and the text as the one variadic argument.
+Logger = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
+                          ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p)
+messages = []
+logger = Logger(lambda env, name, status, category, form, text:
+                messages.append(text.decode()))
+class Callbacks(ctypes.Structure):
+    _fields_ = [("logger", Logger), ("allocate", ctypes.c_void_p),
+                ("free", ctypes.c_void_p), ("step", ctypes.c_void_p),
+                ("environment", ctypes.c_void_p)]
+callbacks = Callbacks(logger, None, None, None, None)
+fmu.fmi2Instantiate.restype = ctypes.c_void_p
+component = fmu.fmi2Instantiate(b"other", 1, guid.encode(), resources.encode(),
+                                ctypes.byref(callbacks), 0, 0)
+print(component is None)
+print(*messages, sep="\n")
+"""
+
+
+def other_python_versions() -> list[Path]:
+    """Interpreters of this machine whose version is not the build's."""
+    candidates = [*Path.home().glob(".pyenv/versions/3.1*/bin/python3.1*"),
+                  *Path("/usr/bin").glob("python3.1*")]
+    return sorted({p for p in candidates if p.name[len("python"):] != PYTHON_VERSION
+                   and p.name[len("python"):].replace(".", "").isdigit()})
+
+
+@pytest.mark.parametrize("python", other_python_versions(), ids=lambda p: p.name)
+def test_python_host_of_another_version_is_refused_with_a_message(toy, python):
+    library = toy / "binaries" / "linux64" / "Toy.so"
+    done = subprocess.run([str(python), "-I", "-c", OTHER_PYTHON_HOST, str(library),
+                           guid_of(toy), (toy / "resources").as_uri()],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    version = subprocess.run([str(python), "-c", "import platform; "
+                              "print(platform.python_version())"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+    assert done.stdout.splitlines() == [
+        "True", f"fmi2Instantiate: instance 'other': the host process runs Python "
+                f"{version}, and this FMU's Python model needs Python {PYTHON_VERSION}"]
+
 def _damaged_home(home: Path) -> Path:
     encodings = home / "lib" / f"python{PYTHON_VERSION}" / "encodings"
     encodings.mkdir(parents=True)
