@@ -13,7 +13,11 @@
 (d) OSP libcosim (libcosimpy) on the SSP export of the same scenario;
 (e) the in-process loop of (a) making the floor's calls of (c) at every step: what
     an FMU path costs at the least, with the cost of interleaving the physics with
-    FMI calls (the caches and branch predictors that each evicts for the other).
+    FMI calls (the caches and branch predictors that each evicts for the other);
+(f) a plain C host (``tests/c_host/threads.c``, no Python of its own) calling
+    set+doStep+getReal on PDController, per step, next to the same three calls on
+    the slave's Python object in-process: the difference is what the FMUs' C layer
+    and pythonfmu's binary cost per step.
 
 Then the ratios (b)/(a), ((b) - (a))/(c), ((e) - (a))/(c), (d)/(b), the real-time
 factor of the paper run through FMUs, and how the cost grows with the simulated time
@@ -44,6 +48,7 @@ import sys
 import tempfile
 import textwrap
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -184,7 +189,7 @@ def child_fmu(args) -> dict:
     from uvms_cosim.cosim.service import prepare
 
     prepared = prepare(str(args.scenario), args.set or [], fmu_dir=Path(args.fmu_dir),
-                       build_missing=False)
+                       build=False)
     system = prepared.system
     scenario = dataclasses.replace(
         system.scenario, experiment=dataclasses.replace(system.experiment, stop=args.stop))
@@ -350,8 +355,66 @@ def child_inprocess(args) -> dict:
     return {"loop_wall": (t1 - t0) / n, "loop_cpu": (c1 - c0) / n}
 
 
+# --------------------------------------------------------------------------- C host
+C_HOST_FMU = "PDController"
+C_HOST_SETTINGS = {"q[1]": 0.3, "q_d[1]": 0.1, "dq_d[2]": -0.2}
+C_HOST_OUTPUTS = ("u_e[1]", "u_e[2]", "u_e[3]")
+
+
+def _c_host_vrs() -> tuple[list[int], list[float], list[int]]:
+    vr = {v.name: k for k, v in enumerate(COMPONENTS[C_HOST_FMU].variables)}
+    return ([vr[k] for k in C_HOST_SETTINGS], list(C_HOST_SETTINGS.values()),
+            [vr[k] for k in C_HOST_OUTPUTS])
+
+
+def c_host_per_step(unzipped: Path, host: Path, stop: float) -> float:
+    """Seconds per set+doStep+getReal of the C host's bench mode on the unzipped FMU."""
+    import xml.etree.ElementTree as ET
+
+    settings, values, outputs = _c_host_vrs()
+    guid = ET.parse(unzipped / "modelDescription.xml").getroot().get("guid")
+    done = subprocess.run(
+        ["env", "-i", "PATH=/usr/bin:/bin", str(host),
+         str(unzipped / "binaries" / "linux64" / f"{C_HOST_FMU}.so"),
+         (unzipped / "resources").as_uri(), guid, "bench", "1", str(STEP), str(stop),
+         ",".join(map(str, outputs)), *[f"{k}={v!r}" for k, v in zip(settings, values)]],
+        capture_output=True, text=True)
+    found = [line for line in done.stdout.splitlines() if line.startswith("per-step-us ")]
+    if done.returncode != 0 or not found:
+        raise RuntimeError((done.stderr.strip().splitlines() or ["?"])[-1])
+    return float(found[0].split()[1]) * 1e-6
+
+
+def child_slave(args) -> dict:
+    """The C host's calls of (f) on the FMU's Python slave object, in this process."""
+    import importlib
+
+    resources = Path(args.fmu_dir) / "resources"
+    sys.path.insert(0, str(resources))
+    from pythonfmu import Fmi2Slave
+
+    name = (resources / "slavemodule.txt").read_text().splitlines()[0].strip()
+    module = importlib.import_module(name)
+    cls = next(v for v in vars(module).values() if isinstance(v, type)
+               and issubclass(v, Fmi2Slave) and v.__module__ == name)
+    slave = cls(instance_name="bench", resources=str(resources), logger=0, visible=0)
+    settings, values, outputs = _c_host_vrs()
+    slave.setup_experiment(0.0, args.stop, None)
+    slave.enter_initialization_mode()
+    slave.set_real(settings, values)
+    slave.exit_initialization_mode()
+    n = round(args.stop / STEP)
+    first, value = [settings[0]], [values[0]]
+    t0 = time.perf_counter()
+    for k in range(n):
+        slave.set_real(first, value)
+        slave.do_step(k * STEP, STEP)
+        slave.get_real(outputs)
+    return {"loop_wall": (time.perf_counter() - t0) / n}
+
+
 CHILDREN = {"fmu": child_fmu, "floor": child_floor, "libcosim": child_libcosim,
-            "inprocess": child_inprocess}
+            "inprocess": child_inprocess, "slave": child_slave}
 
 
 def instructions_per_step(kind: str, short: float, long: float, **options) -> float:
@@ -491,9 +554,16 @@ def main(argv: list[str] | None = None) -> int:
         build_fmus(fmu_dir, models)
         floor_dir = tmp / "floor"
         build_floor_fmus(models, floor_dir)
+        c_host_fmu = tmp / C_HOST_FMU
+        with zipfile.ZipFile(build_fmus(tmp / "pd", [C_HOST_FMU])[0]) as z:
+            z.extractall(c_host_fmu)
+        c_host = tmp / "threads"
+        subprocess.run(["gcc", "-std=gnu11", "-O2", f"-I{ROOT / 'uvms_cosim' / 'fmi' / 'guard'}",
+                        str(ROOT / "tests" / "c_host" / "threads.c"), "-o", str(c_host),
+                        "-ldl", "-lm", "-lpthread"], check=True)
         print(f"built the FMUs and the floor FMUs in {time.perf_counter() - t0:.1f} s "
               "(not timed below)")
-        system = prepare(str(SCENARIO), fmu_dir=fmu_dir, build_missing=False).system
+        system = prepare(str(SCENARIO), fmu_dir=fmu_dir, build=False).system
         plan = call_plan(system)
         print(f"master, per step: {describe_plan(plan)}")
 
@@ -512,6 +582,7 @@ def main(argv: list[str] | None = None) -> int:
         c: dict = {}
         c_quiet: dict = {}
         e: dict = {}
+        f_c_host, f_slave = float("inf"), float("inf")
         per_round = []  # ((b) - (a))/(c) of each round, wall
         b_over_e = []  # (b)/(e) of each round, wall
         for _ in range(args.repeats):
@@ -530,6 +601,9 @@ def main(argv: list[str] | None = None) -> int:
             _keep_best(c, c_round)
             _keep_best(c_quiet, spawn("floor", 1, **{"fmu-dir": floor_dir, "stop": args.stop,
                                                      "plan": json.dumps(plan), "quiet": True}))
+            f_c_host = min(f_c_host, c_host_per_step(c_host_fmu, c_host, args.stop))
+            f_slave = min(f_slave, spawn("slave", 1, **{"fmu-dir": c_host_fmu,
+                                                         "stop": args.stop})["loop_wall"])
             if isinstance(d, dict) and ssp is not None:
                 try:
                     _keep_best(d, spawn("libcosim", 1, ssp=ssp, stop=args.stop))
@@ -561,6 +635,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"({us(d['total_cpu']).strip()})")
         else:
             print(f"(d) unavailable: {d}")
+        print(f"(f) C host, {C_HOST_FMU} set+doStep+getReal {us(f_c_host)}   the same calls "
+              f"on its Python object in-process {us(f_slave).strip()}: the C layer and "
+              f"pythonfmu add {us(f_c_host - f_slave).strip()} us (target <= 5)")
         for label, key_b, a in (("wall", "loop_wall", a_wall), ("CPU", "loop_cpu", a_cpu)):
             over = (b[key_b] - a) / c[key_b]
             line = (f"ratios ({label}): (b)/(a) = {b[key_b] / a:.2f}, ((b) - (a))/(c) = "
