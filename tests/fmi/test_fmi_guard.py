@@ -538,8 +538,8 @@ def test_c_host_log_says_which_python_runs(toy, c_host):
 
 def test_python_host_shares_its_interpreter_and_says_so(toy):
     slave, log = open_fmu(toy, "instantiated", logging_on=True)
-    assert ("toy", OK, "logAll", f"fmi2Instantiate: instance 'toy' runs on the host's "
-            f"Python {platform.python_version()}") in log.messages
+    assert ("toy", OK, "logAll", f"fmi2Instantiate: instance 'toy' runs on the Python "
+            f"{platform.python_version()} already running in this process") in log.messages
     slave.freeInstance()
 
 

@@ -7,6 +7,7 @@ import glob
 import shlex
 import subprocess
 import sys
+import tomllib
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -69,14 +70,23 @@ def normal(fmus, tmp_path_factory) -> dict[str, Path]:
     return unzipped
 
 
+def compile_host(source: Path, out: Path) -> Path:
+    subprocess.run(["gcc", "-std=gnu11", "-O2", "-Wall", "-Wextra", "-Werror",
+                    f"-I{GUARD_DIR}", str(source), "-o", str(out), "-ldl", "-lm"],
+                   check=True, capture_output=True, text=True)
+    return out
+
+
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory) -> Path:
     # Outside the venv and the Python installations, which the tests hide.
-    out = tmp_path_factory.mktemp("c_host") / "host"
-    subprocess.run(["gcc", "-std=gnu11", "-O2", "-Wall", "-Wextra", "-Werror",
-                    f"-I{GUARD_DIR}", str(HOST_SOURCE), "-o", str(out), "-ldl", "-lm"],
-                   check=True, capture_output=True, text=True)
-    return out
+    return compile_host(HOST_SOURCE, tmp_path_factory.mktemp("c_host") / "host")
+
+
+@pytest.fixture(scope="module")
+def loop_host(tmp_path_factory) -> Path:
+    return compile_host(HOST_SOURCE.with_name("loop.c"),
+                        tmp_path_factory.mktemp("loop_host") / "loop")
 
 
 def host_arguments(fmu_dir: Path, name: str) -> list[str]:
@@ -198,3 +208,89 @@ def test_paper_loop_on_standalone_fmus_in_a_python_host(standalone, fmus, tmp_pa
         assert done.returncode == 0, done.stderr
         results[label] = (out / "results.csv").read_bytes()
     assert results["standalone"] == results["normal"]
+
+
+def _expand(name: str, variable: str) -> list[tuple[str, int]]:
+    """(name, value reference) of scalar `variable` or of each element of array
+    `variable` of FMU `name`."""
+    found = [(v.name, vr) for vr, v in enumerate(COMPONENTS[name].variables)
+             if v.name == variable or v.name.startswith(variable + "[")]
+    assert found, (name, variable)
+    return found
+
+
+def paper_wiring(fmus: dict[str, Path]) -> tuple[str, list[str]]:
+    """The wiring file of tests/c_host/loop.c for the paper NN loop of
+    scenarios/paper-nn.toml, with a PD controller fed the same signals beside it (its
+    voltages recorded, not applied), so that all four FMUs run in one process; and the
+    names of the recorded columns."""
+    scenario = tomllib.loads((REPO / "scenarios" / "paper-nn.toml").read_text())
+    models = {instance: spec["fmu"] for instance, spec in scenario["components"].items()}
+    models["pd"] = "PDController"
+    lines = []
+    for instance, name in models.items():
+        fmu = fmus[name]
+        guid = ET.parse(fmu / "modelDescription.xml").getroot().get("guid")
+        lines.append(f"fmu {instance} {fmu / 'binaries' / 'linux64' / f'{name}.so'} "
+                     f"{(fmu / 'resources').as_uri()} {guid}")
+    pd_inputs = {v.name.split("[")[0] for v in COMPONENTS["PDController"].variables
+                 if v.causality == "input"}
+    pairs = [tuple(c) for c in scenario["connections"]]
+    # The PD controller reads what the NN controller reads, before the NN's voltages
+    # go to the plant.
+    pairs[-1:-1] = [(src, "pd." + dst.split(".")[1]) for src, dst in pairs
+                    if dst.startswith("ctrl.") and dst.split(".")[1] in pd_inputs]
+    for src, dst in pairs:
+        (a, x), (b, y) = src.split("."), dst.split(".")
+        for (_, vr_from), (_, vr_to) in zip(_expand(models[a], x), _expand(models[b], y),
+                                            strict=True):
+            lines.append(f"connect {a} {vr_from} {b} {vr_to}")
+    columns = []
+    for instance, variable in (("plant", "q"), ("traj", "q_d"), ("ctrl", "u_e"),
+                               ("pd", "u_e")):
+        for name, vr in _expand(models[instance], variable):
+            lines.append(f"record {instance} {vr}")
+            columns.append(f"{instance}.{name}")
+    return "\n".join(lines) + "\n", columns
+
+
+@needs_namespace
+def test_four_standalone_fmus_in_one_c_process_without_python(standalone, normal, loop_host,
+                                                              tmp_path):
+    """The paper NN loop (with a PD controller beside it) for 1 s in a C master, all four
+    standalone FMUs in one process: the normal build's results bit for bit, and the
+    Python master's plant and controller signals to 1e-12."""
+    runs = {}
+    for label, fmus in (("standalone", standalone), ("normal", normal)):
+        wiring, columns = paper_wiring(fmus)
+        (tmp_path / f"{label}.txt").write_text(wiring)
+        command = [str(loop_host), str(tmp_path / f"{label}.txt"), "0.001", "1"]
+        if label == "standalone":
+            done = run_without_python(command)
+            assert done.stderr.startswith("no python\n"), done.stderr
+        else:
+            done = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", *command],
+                                  capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        runs[label] = done.stdout
+    assert runs["standalone"] == runs["normal"]
+    rows = [[float(x) for x in line.split(",")] for line in runs["standalone"].splitlines()]
+    assert len(rows) == 1001 and rows[-1][0] == 1.0
+
+    out = tmp_path / "master"
+    done = subprocess.run([sys.executable, "-m", "uvms_cosim", "run",
+                           str(REPO / "scenarios" / "paper-nn.toml"), "--no-figures",
+                           "--quiet", "--fmu-dir", str(next(iter(normal.values())).parent
+                                                       / "fmus"), "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    master = [[float(x) for x in line.split(",")]
+              for line in (out / "results.csv").read_text().splitlines()[1:1002]]
+    for k, column in enumerate(columns, start=1):
+        if column.startswith("pd."):
+            continue
+        j = header.index(column)
+        assert max(abs(row[k] - m[j]) for row, m in zip(rows, master)) <= 1e-12, column
+    # The PD controller beside the loop saw the same signals and answered.
+    assert any(row[columns.index("pd.u_e[1]") + 1] != 0.0 for row in rows)

@@ -252,7 +252,12 @@ def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None =
         raise KeyError(f"unknown FMU(s) {unknown}; known: {list(COMPONENTS)}")
     if not _builder_has_binaries():
         return _build_in_subprocess(Path(out_dir), selected, guard, standalone)
-    bundled = Runtime() if standalone else None  # shared: each module compiled once
+    bundled = None
+    if standalone:  # one runtime for all, traced together, each module compiled once
+        bundled = Runtime()
+        with tempfile.TemporaryDirectory(prefix="uvms_trace_") as tmp:
+            slaves = [_stage(name, Path(tmp)).stem for name in COMPONENTS]
+            bundled.trace(Path(tmp), slaves)
     return [build_fmu(name, out_dir, guard=guard, runtime=bundled) for name in selected]
 
 

@@ -16,9 +16,10 @@ A standalone FMU runs where no Python is installed: its FMI guard loads the bund
     shared libraries its wheel bundles.
 
 What the code imports is found by running it: a child interpreter, as isolated as the
-embedded one, loads the FMU's slave class from the unzipped FMU, takes an instance
-through the calls pythonfmu makes (including FMU state and an exception report), and
-lists the modules it ended up with.
+embedded one, loads the FMUs' slave classes, takes an instance of each through the
+calls pythonfmu makes (including FMU state and an exception report), and lists the
+modules it ended up with. Every FMU of one build gets the runtime of all of them: in
+one process the FMUs share the interpreter the first one started.
 
 The licences of what is bundled go to ``documentation/licenses/``.
 """
@@ -33,6 +34,7 @@ import subprocess
 import sys
 import sysconfig
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,70 +58,68 @@ _STARTUP = ("encodings", "encodings.aliases", "encodings.utf_8", "encodings.lati
 _FALLBACKS = ("_md5", "_sha1", "_sha256")
 """hashlib's own digests, used where the target has no OpenSSL for ``_hashlib``."""
 
-_TRACE = r'''
+_TRACE = r"""
 import importlib, json, sys, traceback
-resources = sys.argv[1]
+site, resources, names = sys.argv[1], sys.argv[2], sys.argv[3:]
 sys.path.insert(0, resources)
-sys.path.append(sys.argv[2])
+sys.path.append(site)
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality
-name = open(resources + "/slavemodule.txt").readline().strip()
-module = importlib.import_module(name)
-cls = next(v for v in vars(module).values()
-           if isinstance(v, type) and issubclass(v, Fmi2Slave) and v.__module__ == name)
-slave = cls(instance_name="trace", resources=resources, logger=0, visible=0)
-slave._get_log_queue()
-by_type = {}
-for vr, var in slave.vars.items():
-    by_type.setdefault(type(var).__name__, []).append((vr, var))
-slave.setup_experiment(0.0, 1.0, None)
-slave.enter_initialization_mode()
-for kind, variables in by_type.items():
-    vrs = [vr for vr, _ in variables]
-    values = getattr(slave, "get_" + kind.lower())(vrs)
-    inputs = [(vr, v) for (vr, var), v in zip(variables, values)
-              if var.causality == Fmi2Causality.input]
-    if inputs:
-        getattr(slave, "set_" + kind.lower())([vr for vr, _ in inputs],
-                                               [v for _, v in inputs])
-slave.exit_initialization_mode()
-for k in range(3):
-    slave.do_step(k * 1e-3, 1e-3)
-for kind, variables in by_type.items():
-    getattr(slave, "get_" + kind.lower())([vr for vr, _ in variables])
-state = slave._get_fmu_state()
-slave._set_fmu_state(cls._fmu_state_from_bytes(cls._fmu_state_to_bytes(state)))
-slave.terminate()
+for name in names:
+    module = importlib.import_module(name)
+    cls = next(v for v in vars(module).values()
+               if isinstance(v, type) and issubclass(v, Fmi2Slave) and v.__module__ == name)
+    slave = cls(instance_name="trace", resources=resources, logger=0, visible=0)
+    slave._get_log_queue()
+    by_type = {}
+    for vr, var in slave.vars.items():
+        by_type.setdefault(type(var).__name__.lower(), []).append((vr, var))
+    slave.setup_experiment(0.0, 1.0, None)
+    slave.enter_initialization_mode()
+    for kind, variables in by_type.items():
+        values = getattr(slave, "get_" + kind)([vr for vr, _ in variables])
+        inputs = [(vr, v) for (vr, var), v in zip(variables, values)
+                  if var.causality == Fmi2Causality.input]
+        if inputs:
+            getattr(slave, "set_" + kind)([vr for vr, _ in inputs], [v for _, v in inputs])
+    slave.exit_initialization_mode()
+    for k in range(3):
+        slave.do_step(k * 1e-3, 1e-3)
+    for kind, variables in by_type.items():
+        getattr(slave, "get_" + kind)([vr for vr, _ in variables])
+    state = slave._get_fmu_state()
+    slave._set_fmu_state(cls._fmu_state_from_bytes(cls._fmu_state_to_bytes(state)))
+    slave.terminate()
 try:
     raise ValueError("traced")
 except ValueError:
     traceback.format_exc()
 found = {}
 for name, mod in sorted(sys.modules.items()):
-    spec = getattr(mod, "__spec__", None)
-    origin = getattr(spec, "origin", None)
+    origin = getattr(getattr(mod, "__spec__", None), "origin", None)
     found[name] = origin if origin and origin.startswith("/") else None
 print(json.dumps(found))
-'''
+"""
 
 
-def traced_modules(fmu_dir: Path, site: Path) -> dict[str, str | None]:
-    """{module name: file it was loaded from, or None} after running the FMU's code
-    with numpy from ``site``.
+def traced_modules(resources: Path, slaves: Sequence[str], site: Path
+                   ) -> dict[str, str | None]:
+    """{module name: file it was loaded from, or None} after running the slave modules
+    ``slaves`` of the folder ``resources`` (laid out as an FMU's resources folder) with
+    numpy from ``site``.
 
     Raises
     ------
     RuntimeError
-        When the FMU's Python code fails in the child interpreter (its output is in
-        the message).
+        When the Python code fails in the child interpreter (its output is in the
+        message).
     """
-    resources = Path(fmu_dir) / "resources"
-    done = subprocess.run([sys.executable, "-I", "-S", "-c", _TRACE, str(resources),
-                           str(site)],
+    done = subprocess.run([sys.executable, "-I", "-S", "-c", _TRACE, str(site),
+                           str(resources), *slaves],
                           capture_output=True, text=True, timeout=300)
     if done.returncode != 0:
-        raise RuntimeError(f"running the Python code of {fmu_dir} to find its imports "
-                           f"failed:\n{done.stderr.strip()}")
+        raise RuntimeError(f"running the Python code of {list(slaves)} in {resources} to "
+                           f"find its imports failed:\n{done.stderr.strip()}")
     return json.loads(done.stdout.splitlines()[-1])
 
 
@@ -151,11 +151,22 @@ class Runtime:
     libpython: Path = field(default_factory=lambda: Path(
         sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("INSTSONAME")
                                                      or ""))
+    _modules: dict[str, str | None] = field(default_factory=dict, repr=False)
     _pyc_cache: dict[Path, bytes] = field(default_factory=dict, repr=False)
     _stripped: dict[Path, bytes] = field(default_factory=dict, repr=False)
 
+    def trace(self, resources: Path, slaves: Sequence[str]) -> None:
+        """Bundle what the slave modules ``slaves`` of folder ``resources`` import.
+
+        The FMUs of one process share the interpreter that the first one started, from
+        its own runtime: so that any of them may come first, every FMU of one build
+        gets the runtime of all of them, traced together before the first install.
+        """
+        self._modules.update(traced_modules(resources, slaves, self.site))
+
     def install(self, fmu_dir: Path) -> Path:
-        """Put the runtime the unzipped FMU ``fmu_dir`` needs under its resources.
+        """Put the runtime under the resources of the unzipped FMU ``fmu_dir``: what
+        `trace` found, or else what this FMU's own slave imports.
 
         Returns the runtime folder (``resources/python``).
         """
@@ -164,7 +175,9 @@ class Runtime:
         if home.exists():
             shutil.rmtree(home)
         (home / LIB_DYNLOAD).mkdir(parents=True)
-        modules = traced_modules(fmu_dir, self.site)
+        resources = fmu_dir / "resources"
+        slave = (resources / "slavemodule.txt").read_text().splitlines()[0].strip()
+        modules = dict(self._modules or traced_modules(resources, [slave], self.site))
         for name in _STARTUP:
             modules.setdefault(name, str(self.stdlib / (name.replace(".", "/")
                                                         + ("/__init__.py" if "." not in name

@@ -181,7 +181,8 @@ static int start_here(const embedded_python_setup *setup, char *error, size_t si
     return 0;
 }
 
-/* The host's interpreter, when the host process runs one of the right version. */
+/* The interpreter running in the process (the host's, or one another FMU started),
+ * when there is one of the right version. */
 static int use_host(const embedded_python_setup *setup, int *used, char *error, size_t size)
 {
     __typeof__(&Py_IsInitialized) host_is_initialized = dlsym(RTLD_DEFAULT,
@@ -199,8 +200,8 @@ static int use_host(const embedded_python_setup *setup, int *used, char *error, 
                  setup->version);
         return -1;
     }
-    snprintf(origin, sizeof origin, "the host's Python %.*s", (int)strcspn(version, " "),
-             version);
+    snprintf(origin, sizeof origin, "the Python %.*s already running in this process",
+             (int)strcspn(version, " "), version);
     *used = 1;
     return 0;
 }

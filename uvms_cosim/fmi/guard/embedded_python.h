@@ -23,8 +23,9 @@ typedef struct {
  * status is read instead of letting Python exit. */
 int embedded_python_start(const embedded_python_setup *setup, char *error, size_t size);
 
-/* How the interpreter came to be, for the log: "the host's Python 3.11.7" or "Python
- * 3.11.7 started from <home>". Empty before a successful start. */
+/* How the interpreter came to be, for the log: "the Python 3.11.7 already running in
+ * this process" (the host's, or one another FMU started) or "Python 3.11.7 started
+ * from <home>". Empty before a successful start. */
 const char *embedded_python_origin(void);
 
 /* Called before any call into pythonfmu's library: gives the calling thread a Python
