@@ -10,7 +10,8 @@
     by exactly the FMI calls that the master makes per step (the same grouping, the
     same call path), and nothing else; also with logging off, which pythonfmu makes
     cheaper per call;
-(d) OSP libcosim (libcosimpy) on the SSP export of the same scenario;
+(d) OSP libcosim (libcosimpy) on the SSP export of the same scenario, next to the
+    master with libcosim's algorithm (``--algorithm jacobi``);
 (e) the in-process loop of (a) making the floor's calls of (c) at every step: what
     an FMU path costs at the least, with the cost of interleaving the physics with
     FMI calls (the caches and branch predictors that each evicts for the other);
@@ -188,8 +189,8 @@ def child_fmu(args) -> dict:
     from uvms_cosim.cosim.master import run
     from uvms_cosim.cosim.service import prepare
 
-    prepared = prepare(str(args.scenario), args.set or [], fmu_dir=Path(args.fmu_dir),
-                       build=False)
+    prepared = prepare(str(args.scenario), args.set or [], algorithm=args.algorithm,
+                       fmu_dir=Path(args.fmu_dir), build=False)
     system = prepared.system
     scenario = dataclasses.replace(
         system.scenario, experiment=dataclasses.replace(system.experiment, stop=args.stop))
@@ -530,6 +531,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--total", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--interleaved", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--algorithm", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         print(json.dumps(CHILDREN[args.child](args)), flush=True)
@@ -579,6 +581,7 @@ def main(argv: list[str] | None = None) -> int:
         # hits all of them alike; the best of each over the rounds is kept.
         a: dict = {}
         b: dict = {}
+        b_jacobi: dict = {}
         c: dict = {}
         c_quiet: dict = {}
         e: dict = {}
@@ -598,6 +601,8 @@ def main(argv: list[str] | None = None) -> int:
             per_round.append((b_round["loop_wall"] - a_round["loop_wall"])
                              / c_round["loop_wall"])
             _keep_best(b, b_round)
+            _keep_best(b_jacobi, spawn("fmu", 1, **{"fmu-dir": fmu_dir, "stop": args.stop,
+                                                    "algorithm": "jacobi"}))
             _keep_best(c, c_round)
             _keep_best(c_quiet, spawn("floor", 1, **{"fmu-dir": floor_dir, "stop": args.stop,
                                                      "plan": json.dumps(plan), "quiet": True}))
@@ -616,6 +621,8 @@ def main(argv: list[str] | None = None) -> int:
               f"target <= {TARGETS['in-process us/step']:.0f}")
         print(f"(b) FMUs through the master loop {us(b['loop_wall'])} "
               f"({us(b['loop_cpu']).strip()})")
+        print(f"    the same, --algorithm jacobi {us(b_jacobi['loop_wall'])} "
+              f"({us(b_jacobi['loop_cpu']).strip()})   libcosim's algorithm")
         print(f"    total of master.run          {us(b['total_wall'])} "
               f"({us(b['total_cpu']).strip()})   unzip + instantiate + initialize + loop, "
               f"over {n} steps")
@@ -632,7 +639,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"(d) libcosim on the SSP, loop    {us(d['loop_wall'])} "
                   f"({us(d['loop_cpu']).strip()})")
             print(f"    total of run_libcosim        {us(d['total_wall'])} "
-                  f"({us(d['total_cpu']).strip()})")
+                  f"({us(d['total_cpu']).strip()})   loop against the jacobi master's: "
+                  f"{d['loop_wall'] / b_jacobi['loop_wall']:.2f} wall (target <= 1)")
         else:
             print(f"(d) unavailable: {d}")
         print(f"(f) C host, {C_HOST_FMU} set+doStep+getReal {us(f_c_host)}   the same calls "
