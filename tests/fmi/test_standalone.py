@@ -294,3 +294,29 @@ def test_four_standalone_fmus_in_one_c_process_without_python(standalone, normal
         assert max(abs(row[k] - m[j]) for row, m in zip(rows, master)) <= 1e-12, column
     # The PD controller beside the loop saw the same signals and answered.
     assert any(row[columns.index("pd.u_e[1]") + 1] != 0.0 for row in rows)
+
+
+def test_standalone_fmus_in_an_ssp_run_by_libcosim(standalone, fmus, tmp_path):
+    """export-ssp takes the standalone FMUs, and libcosim (its worker threads calling the
+    FMUs) runs the SSP with the normal build's results."""
+    pytest.importorskip("libcosimpy")
+    results = {}
+    for label, fmu_dir in (("standalone", next(iter(standalone.values())).parent / "fmus"),
+                           ("normal", next(iter(fmus.values())).parent)):
+        ssp = tmp_path / f"{label}.ssp"
+        done = subprocess.run([sys.executable, "-m", "uvms_cosim", "export-ssp",
+                               str(REPO / "scenarios" / "paper-nn.toml"), "--fmu-dir",
+                               str(fmu_dir), "--out", str(ssp)],
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        with zipfile.ZipFile(ssp) as z:
+            packed = {Path(n).name: z.getinfo(n).file_size for n in z.namelist()
+                      if n.endswith(".fmu")}
+        assert packed["NNController.fmu"] == (fmu_dir / "NNController.fmu").stat().st_size
+        done = subprocess.run([sys.executable, "-m", "uvms_cosim.export.libcosim_run",
+                               str(ssp), "--stop", "1", "--out", str(tmp_path / label)],
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        results[label] = (tmp_path / label).read_bytes()
+    assert results["standalone"] == results["normal"]
+    assert len(results["normal"].splitlines()) == 1002
