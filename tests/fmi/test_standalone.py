@@ -320,3 +320,112 @@ def test_standalone_fmus_in_an_ssp_run_by_libcosim(standalone, fmus, tmp_path):
         results[label] = (tmp_path / label).read_bytes()
     assert results["standalone"] == results["normal"]
     assert len(results["normal"].splitlines()) == 1002
+
+
+CTYPES_HOST = r"""
+import ctypes, os, sys, threading
+# Runs each FMU given as LIBRARY GUID RESOURCES VR=VALUE,... OUT_VR,... in turn in this
+# process (1 s at 1 ms); prints "fmu K" and "time,outputs" rows. HOP=1: each step on a
+# new thread of this process.
+D = ctypes.c_double
+Logger = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
+                          ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p)
+logger = Logger(lambda env, name, status, category, form, text:
+                print(f"[{status}] {text.decode()}", file=sys.stderr))
+class Callbacks(ctypes.Structure):
+    _fields_ = [("logger", Logger), ("allocate", ctypes.c_void_p), ("free", ctypes.c_void_p),
+                ("step", ctypes.c_void_p), ("environment", ctypes.c_void_p)]
+callbacks = Callbacks(logger, None, None, None, None)
+args = sys.argv[1:]
+for k in range(len(args) // 5):
+    library, guid, resources, settings, outputs = args[5 * k:5 * k + 5]
+    fmu = ctypes.CDLL(library)
+    fmu.fmi2Instantiate.restype = ctypes.c_void_p
+    fmu.fmi2SetupExperiment.argtypes = [ctypes.c_void_p, ctypes.c_int, D, D, ctypes.c_int, D]
+    fmu.fmi2DoStep.argtypes = [ctypes.c_void_p, D, D, ctypes.c_int]
+    c = ctypes.c_void_p(fmu.fmi2Instantiate(b"py", 1, guid.encode(), resources.encode(),
+                                            ctypes.byref(callbacks), 0, 1))
+    assert c.value, "fmi2Instantiate returned NULL"
+    assert fmu.fmi2SetupExperiment(c, 0, 0.0, 0.0, 1, 1.0) == 0
+    assert fmu.fmi2EnterInitializationMode(c) == 0
+    for item in settings.split(","):
+        vr, value = item.split("=")
+        assert fmu.fmi2SetReal(c, (ctypes.c_uint * 1)(int(vr)), 1, (D * 1)(float(value))) == 0
+    assert fmu.fmi2ExitInitializationMode(c) == 0
+    vrs = [int(x) for x in outputs.split(",")]
+    refs, values = (ctypes.c_uint * len(vrs))(*vrs), (D * len(vrs))()
+    print(f"fmu {k}")
+    def row(t):
+        assert fmu.fmi2GetReal(c, refs, len(vrs), values) == 0
+        print(",".join(repr(x) for x in (t, *values)))
+    def step(s):
+        assert fmu.fmi2DoStep(c, s * 1e-3, 1e-3, 1) == 0
+        row((s + 1) * 1e-3)
+    row(0.0)
+    for s in range(1000):
+        if os.environ.get("HOP"):
+            thread = threading.Thread(target=step, args=(s,))
+            thread.start()
+            thread.join()
+        else:
+            step(s)
+    assert fmu.fmi2Terminate(c) == 0
+    fmu.fmi2FreeInstance(c)
+"""
+
+
+def ctypes_arguments(fmu_dir: Path, name: str) -> list[str]:
+    """The CTYPES_HOST arguments of one FMU: the C host's inputs and outputs."""
+    library, uri, guid, *rest = host_arguments(fmu_dir, name)
+    settings = [rest[k + 1] for k in range(len(rest)) if rest[k] == "-r"]
+    return [library, guid, uri, ",".join(settings), rest[rest.index("-o") + 1]]
+
+
+def newer_pythons() -> list[Path]:
+    found = [*Path.home().glob(".pyenv/versions/3.1*/bin/python3.1*"),
+             *Path("/usr/bin").glob("python3.1*")]
+    newer = set()
+    for p in found:
+        minor = p.name[len("python3."):]
+        if minor.isdigit() and int(minor) > sys.version_info.minor:
+            newer.add(p)
+    return sorted(newer)
+
+
+@pytest.mark.parametrize("hop", [False, True], ids=["one-thread", "thread-per-step"])
+@pytest.mark.parametrize("python", newer_pythons(), ids=lambda p: p.name)
+def test_python_host_of_another_version_runs_standalone_fmus(standalone, tmp_path, python,
+                                                             hop):
+    """A host of another Python version: the bundled runtime runs in a link-map namespace
+    of its own, which the next FMUs find again (a second copy of the same FMU, as a
+    host that unzips an FMU per run has, and another FMU); the outputs are those of
+    the build's Python."""
+    import shutil
+
+    copy = tmp_path / "PDController-again"
+    shutil.copytree(standalone["PDController"], copy)
+    fmus = [(standalone["PDController"], "PDController"), (copy, "PDController"),
+            (standalone["NNController"], "NNController")]
+    arguments = [a for fmu, name in fmus for a in ctypes_arguments(fmu, name)]
+    env = {"PATH": "/usr/bin:/bin", **({"HOP": "1"} if hop else {})}
+    runs = {}
+    for host in (python, Path(sys.executable)):
+        done = subprocess.run([str(host), "-I", "-c", CTYPES_HOST, *arguments],
+                              capture_output=True, text=True, timeout=600, env=env)
+        assert done.returncode == 0, done.stderr
+        runs[host] = done
+    other, own = runs[python], runs[Path(sys.executable)]
+    assert other.stdout == own.stdout
+    assert other.stdout.count("\n") == 3 * 1002
+    version = subprocess.run([str(python), "-c", "import platform; "
+                              "print(platform.python_version())"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+    ours = ".".join(map(str, sys.version_info[:3]))
+    home = (standalone["PDController"] / "binaries" / "linux64" / ".." / ".." / "resources"
+            / runtime.RUNTIME_DIR)
+    origins = [line for line in other.stderr.splitlines() if " runs on " in line]
+    assert origins == [
+        f"[0] fmi2Instantiate: instance 'py' runs on Python {ours} started from {home}, in "
+        f"a link-map namespace of its own (the host runs Python {version})",
+        *[f"[0] fmi2Instantiate: instance 'py' runs on the Python {ours} another FMU "
+          f"started in a link-map namespace of its own (the host runs Python {version})"] * 2]

@@ -15,6 +15,7 @@
 #include <Python.h>
 
 #include <dlfcn.h>
+#include <link.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -42,6 +43,14 @@ static int started;            /* 1 once an interpreter is available */
 static int start_failed;       /* 1 when a failed start left a half-initialised runtime */
 static char start_error[1024]; /* the outcome told to every later caller */
 static char origin[1200];
+
+/* A runtime in a link-map namespace of its own (beside a host Python of another
+ * version): its own copy of libc, whose per-thread locale tables must be set up on each
+ * host thread before it runs code there. */
+static Lmid_t guest = LM_ID_BASE;
+static int isolate;            /* start the runtime in its own namespace */
+static char host_version[64];  /* of the host's Python, when isolated */
+static void (*guest_ctype_init)(void);
 
 /* The thread states created here, one per host thread, released when the thread ends. */
 static pthread_key_t state_key;
@@ -130,6 +139,62 @@ static PyStatus configure(PyConfig *config, const embedded_python_setup *setup)
     return append_list(config, setup->extra_paths);
 }
 
+/* The runtime's namespace: the one where an FMU of this process already loaded a
+ * libpython of this name, or a new one. In a new namespace, thread-specific keys are
+ * reserved in its libc up to beyond the host's: both libcs number their keys from 0
+ * in the same per-thread table. */
+static void *load_isolated(const char *library, char *error, size_t size)
+{
+    const char *name = strrchr(library, '/') ? strrchr(library, '/') + 1 : library;
+    void *handle = NULL;
+    for (Lmid_t id = 1; id < 16 && !handle; id++)
+        handle = dlmopen(id, name, RTLD_NOW | RTLD_NOLOAD);
+    const int found = handle != NULL;
+    if (!found)
+        handle = dlmopen(LM_ID_NEWLM, library, RTLD_NOW);
+    if (!handle) {
+        snprintf(error, size, "cannot load the Python runtime in a namespace of its own: %s",
+                 dlerror());
+        return NULL;
+    }
+    void *libc = NULL;
+    if (dlinfo(handle, RTLD_DI_LMID, &guest)
+        || !(libc = dlmopen(guest, "libc.so.6", RTLD_NOW | RTLD_NOLOAD))
+        || !(*(void **)&guest_ctype_init = dlsym(libc, "__ctype_init"))) {
+        snprintf(error, size, "the C library of the Python runtime's namespace is not usable");
+        return NULL;
+    }
+    guest_ctype_init();
+    if (found)
+        return handle;
+    int (*guest_key_create)(pthread_key_t *, void (*)(void *)) =
+        dlsym(libc, "pthread_key_create");
+    pthread_key_t host_next, guest_key;
+    if (!guest_key_create || pthread_key_create(&host_next, NULL)) {
+        snprintf(error, size, "no thread-specific key is left");
+        return NULL;
+    }
+    pthread_key_delete(host_next);
+    /* Keys from 32 on live in blocks that each libc frees on its own at thread end. */
+    if (host_next + 4 + 8 > 32) {
+        snprintf(error, size, "the host uses too many thread-specific keys (%u) to run the "
+                              "Python runtime beside its own", (unsigned)host_next);
+        return NULL;
+    }
+    do {
+        if (guest_key_create(&guest_key, NULL)) {
+            snprintf(error, size, "no thread-specific key is left in the runtime's namespace");
+            return NULL;
+        }
+    } while (guest_key < host_next + 4);
+    return handle;
+}
+
+void *embedded_python_load(const char *path, int flags)
+{
+    return guest == LM_ID_BASE ? dlopen(path, flags) : dlmopen(guest, path, flags);
+}
+
 static int start_here(const embedded_python_setup *setup, char *error, size_t size)
 {
     char probe[PATH_MAX];
@@ -144,13 +209,21 @@ static int start_here(const embedded_python_setup *setup, char *error, size_t si
                  setup->stdlib_probe);
         return -1;
     }
-    void *library = dlopen(setup->library, RTLD_NOW | RTLD_GLOBAL);
+    void *library = isolate ? load_isolated(setup->library, error, size)
+                            : dlopen(setup->library, RTLD_NOW | RTLD_GLOBAL);
     if (!library) {
-        snprintf(error, size, "cannot load the Python runtime: %s", dlerror());
+        if (!isolate)
+            snprintf(error, size, "cannot load the Python runtime: %s", dlerror());
         return -1;
     }
     if (resolve(library, setup->library, error, size))
         return -1;
+    if (isolate && py.Py_IsInitialized()) {  /* another FMU started it there */
+        snprintf(origin, sizeof origin, "the Python %.*s another FMU started in a link-map "
+                                        "namespace of its own (the host runs Python %s)",
+                 (int)strcspn(py.Py_GetVersion(), " "), py.Py_GetVersion(), host_version);
+        return 0;
+    }
 
     PyPreConfig preconfig;
     py.PyPreConfig_InitIsolatedConfig(&preconfig);
@@ -176,8 +249,10 @@ static int start_here(const embedded_python_setup *setup, char *error, size_t si
      * released until a call needs it. */
     py.PyEval_SaveThread();
     thread_attached = 1;
-    snprintf(origin, sizeof origin, "Python %.*s started from %s",
-             (int)strcspn(py.Py_GetVersion(), " "), py.Py_GetVersion(), setup->home);
+    snprintf(origin, sizeof origin, "Python %.*s started from %s%s%s%s",
+             (int)strcspn(py.Py_GetVersion(), " "), py.Py_GetVersion(), setup->home,
+             isolate ? ", in a link-map namespace of its own (the host runs Python " : "",
+             isolate ? host_version : "", isolate ? ")" : "");
     return 0;
 }
 
@@ -194,6 +269,12 @@ static int use_host(const embedded_python_setup *setup, int *used, char *error, 
         return -1;
     const char *version = py.Py_GetVersion();
     size_t n = strlen(setup->version);
+    if ((strncmp(version, setup->version, n) || version[n] != '.') && setup->may_isolate) {
+        snprintf(host_version, sizeof host_version, "%.*s", (int)strcspn(version, " "),
+                 version);
+        isolate = 1;
+        return 0;
+    }
     if (strncmp(version, setup->version, n) || version[n] != '.') {
         snprintf(error, size, "the host process runs Python %.*s, and this FMU's Python "
                               "model needs Python %s", (int)strcspn(version, " "), version,
@@ -234,6 +315,8 @@ void embedded_python_attach(void)
 {
     if (thread_attached)
         return;
+    if (guest_ctype_init)
+        guest_ctype_init();
     /* A host thread that runs Python code has its own state; pythonfmu uses it. */
     if (!py.PyGILState_GetThisThreadState()) {
         py.PyGILState_Ensure();

@@ -15,6 +15,8 @@ typedef struct {
     const char *extra_paths;  /* absolute entries after them, ':'-separated, or "" */
     const char *first_paths;  /* absolute entries before them, ':'-separated, or "" */
     const char *version;      /* "3.11": the Python this FMU's binary was built for */
+    int may_isolate;          /* beside a host Python of another version, load the
+                                 runtime into a link-map namespace of its own */
 } embedded_python_setup;
 
 /* Makes an interpreter available to this process, once; later calls return the first
@@ -27,6 +29,9 @@ int embedded_python_start(const embedded_python_setup *setup, char *error, size_
  * this process" (the host's, or one another FMU started) or "Python 3.11.7 started
  * from <home>". Empty before a successful start. */
 const char *embedded_python_origin(void);
+
+/* dlopen, or dlmopen into the runtime's own namespace when it has one. */
+void *embedded_python_load(const char *path, int flags);
 
 /* Called before any call into pythonfmu's library: gives the calling thread a Python
  * thread state that outlives the call (pythonfmu's own would be created and destroyed

@@ -88,7 +88,7 @@ static int start_python(char *error, size_t size)
     const embedded_python_setup setup = {
         library, home, GUARD_STDLIB_PROBE, home_paths,
         sizeof home_paths / sizeof *home_paths, GUARD_PYTHONPATH, first ? first : "",
-        GUARD_PYTHON_VERSION};
+        GUARD_PYTHON_VERSION, GUARD_STANDALONE};
     return embedded_python_start(&setup, error, size);
 }
 
@@ -115,7 +115,7 @@ static int load_forward(void)
     if (!forward_loaded && !load_error[0]) {
         char path[PATH_MAX + 64];
         snprintf(path, sizeof path, "%s/%s", binary_dir, GUARD_FORWARD_LIBRARY);
-        void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+        void *lib = embedded_python_load(path, RTLD_NOW | RTLD_LOCAL);
         if (!lib) {
             snprintf(load_error, sizeof load_error, "cannot load %s: %s", path, dlerror());
         } else {
