@@ -55,13 +55,19 @@ class CommandError(Exception):
 
 
 # --------------------------------------------------------------------------- FMUs
-def build_command(out: Path) -> int:
-    """``uvms-cosim build``: build every built-in FMU into ``out``."""
+STANDALONE_FMU_DIR = Path("build/fmus-standalone")
+
+
+def build_command(out: Path, standalone: bool = False) -> int:
+    """``uvms-cosim build``: build every built-in FMU into ``out``; the paths go to
+    stdout, each FMU's size to stderr."""
     from .fmi.build import build_fmus
 
-    check_fmu_dir(out, create=Path(out) == DEFAULT_FMU_DIR, option="--out")
-    for path in build_fmus(Path(out)):
+    check_fmu_dir(out, create=Path(out) in (DEFAULT_FMU_DIR, STANDALONE_FMU_DIR),
+                  option="--out")
+    for path in build_fmus(Path(out), standalone=standalone):
         print(path)
+        print(f"{path.name}: {path.stat().st_size / 1e6:.1f} MB", file=sys.stderr)
     return 0
 
 
@@ -407,8 +413,12 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("build", help="build the FMUs",
                        description="Build every built-in FMU.")
-    p.add_argument("--out", type=Path, default=DEFAULT_FMU_DIR, metavar="DIR",
-                   help="output folder (default: build/fmus)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default: build/fmus, or build/fmus-standalone "
+                        "with --standalone)")
+    p.add_argument("--standalone", action="store_true",
+                   help="each FMU carries its own Python runtime and numpy, to run where "
+                        "no Python is installed")
     p = sub.add_parser("plot", help="draw the figures of results CSVs already on disk",
                        description="Draw the figures of run/compare from results CSVs "
                                    "(results.csv, the CSV of the libcosim runner, or one "
@@ -603,7 +613,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         # The command as typed, recorded in the manifest of what it writes.
         command = ["uvms-cosim", *(sys.argv[1:] if argv is None else map(str, argv))]
         if args.command == "build":
-            return build_command(args.out)
+            default = STANDALONE_FMU_DIR if args.standalone else DEFAULT_FMU_DIR
+            return build_command(args.out or default, args.standalone)
         if args.command == "validate":
             return validate_command(args.fmus, args.fmu_dir, not args.no_rebuild)
         if args.command == "export-ssp":
