@@ -1,6 +1,6 @@
 """The PDController FMU: the PD joint controller (eq. 22).
 
-A thin adapter over the uvms_cosim copy shipped next to this file; the two
+A thin adapter over the copy of uvms_cosim shipped next to this file; the two
 statements below work around pythonfmu 0.7.0 (see ``uvms_cosim/fmi/embed.py``).
 """
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 globals().setdefault("_NAMESPACE_REFS", []).append(globals())
 if "_slaves" not in globals():
-    _PACKAGE = Path(__file__).resolve().with_name("uvms_cosim")
+    _PACKAGE = Path(__file__).resolve().with_name("uvms_cosim_embedded")
     _slaves = runpy.run_path(str(_PACKAGE / "fmi" / "embed.py"))["load"](_PACKAGE)
 
 

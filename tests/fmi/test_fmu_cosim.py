@@ -184,9 +184,47 @@ def test_fmus_embed_only_what_the_slave_needs(fmus):
     with zipfile.ZipFile(fmus["NNController"]) as zf:
         files = zf.namelist()
     assert "resources/nncontroller_slave.py" in files
-    assert "resources/uvms_cosim/fmi/slave_base.py" in files
+    assert "resources/uvms_cosim_embedded/fmi/slave_base.py" in files
     assert not [f for f in files if "__pycache__" in f or f.endswith(".pyc")]
-    assert "resources/uvms_cosim/model/closed_loop.py" not in files
+    assert "resources/uvms_cosim_embedded/model/closed_loop.py" not in files
+
+
+SHADOW_CHILD = textwrap.dedent("""
+    import multiprocessing, sys
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy import read_model_description
+
+    def where(queue):
+        import uvms_cosim.studies.sweep
+        queue.put(uvms_cosim.__file__)
+
+    if __name__ == "__main__":
+        path = sys.argv[1]
+        md = read_model_description(path)
+        # Instantiated and left loaded, as a master that keeps its FMUs does: pythonfmu
+        # has put the FMU's resources folder on sys.path.
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="a")
+        fmu.instantiate()
+        queue = multiprocessing.get_context("spawn").Queue()
+        child = multiprocessing.get_context("spawn").Process(target=where, args=(queue,))
+        child.start()
+        print(queue.get(timeout=60))
+        child.join()
+        import uvms_cosim.studies.sweep
+        print(uvms_cosim.__file__)
+""")
+
+
+def test_a_loaded_fmu_never_shadows_the_installed_package(fmus, tmp_path):
+    script = tmp_path / "shadow.py"
+    script.write_text(SHADOW_CHILD, encoding="utf-8")
+    done = subprocess.run([sys.executable, str(script), str(fmus["PDController"])],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    installed = str(Path(components.__file__).resolve().parents[1] / "__init__.py")
+    assert done.stdout.splitlines() == [installed, installed]
 
 
 def test_rebuild_is_byte_identical_except_model_description(fmus, tmp_path):
@@ -227,7 +265,7 @@ def test_slave_runs_the_embedded_package_not_the_installed_one(unzipped):
     slave_module = sys.modules["pdcontroller_slave"]
     embedded = Path(slave_module._slaves.__file__)
     assert embedded.name == "slave_base.py"
-    assert embedded.parts[-4:-2] == ("resources", "uvms_cosim")
+    assert embedded.parts[-4:-2] == ("resources", "uvms_cosim_embedded")
     assert slave_module._slaves.__name__.startswith("_uvms_cosim_")
     inst.free()
 

@@ -38,6 +38,12 @@ PACKAGE_DIR = Path(__file__).resolve().parents[1]
 FMUS_DIR = PACKAGE_DIR.parent / "fmus"
 """The per-FMU folders (slave module, readme, reference results)."""
 
+EMBEDDED_PACKAGE = "uvms_cosim_embedded"
+"""The folder of the FMU's resources that holds its copy of the package. Not named
+``uvms_cosim``: pythonfmu puts the resources folder on the host's ``sys.path``, where a
+folder of that name would shadow the installed package for every later import of it,
+in the host and in the processes it starts."""
+
 SLAVE_ENTRY = "fmi/slave_base.py"
 """The module of the package that each FMU's slave imports."""
 
@@ -113,7 +119,7 @@ def _stage(name: str, stage: Path) -> Path:
     script = stage / source.name
     shutil.copy2(source, script)
     for rel in embedded_modules():
-        target = stage / "uvms_cosim" / rel
+        target = stage / EMBEDDED_PACKAGE / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(PACKAGE_DIR / rel, target)
     return script
@@ -203,7 +209,7 @@ def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = Tr
         script = _stage(name, stage)
         try:
             built = FmuBuilder.build_FMU(
-                script, dest=tmp / f"{name}.fmu", project_files=[stage / "uvms_cosim"],
+                script, dest=tmp / f"{name}.fmu", project_files=[stage / EMBEDDED_PACKAGE],
                 **{k: v == "true" for k, v in COSIMULATION_OPTIONS.items()
                    if k not in ("canNotUseMemoryManagementFunctions",
                                 "providesDirectionalDerivative")},

@@ -48,7 +48,7 @@ def load(package_dir: Path) -> ModuleType:
 
     Parameters
     ----------
-    package_dir : the ``uvms_cosim`` folder inside the FMU's resources folder.
+    package_dir : the ``uvms_cosim_embedded`` folder inside the FMU's resources folder.
 
     Returns
     -------
