@@ -27,8 +27,8 @@ from fmpy.util import read_csv, read_ref_opt_file
 
 from uvms_cosim import __version__
 from uvms_cosim.fmi import readme, reference
-from uvms_cosim.fmi.build import FMUS_DIR
 from uvms_cosim.fmi.declarations import COMPONENTS
+from uvms_cosim.fmi.folders import FMUS_DIR
 
 pytestmark = [
     pytest.mark.fmi,

@@ -23,8 +23,9 @@ from fmpy.validation import validate_fmu
 
 from uvms_cosim import __version__
 from uvms_cosim.fmi import components, model_description, readme, reference
-from uvms_cosim.fmi.build import FMUS_DIR, embedded_modules
+from uvms_cosim.fmi.build import embedded_modules
 from uvms_cosim.fmi.declarations import COMPONENTS
+from uvms_cosim.fmi.folders import FMUS_DIR
 from uvms_cosim.fmi.validate import EXERCISE_PARAMETERS
 from uvms_cosim.model import closed_loop
 
@@ -516,3 +517,17 @@ def test_committed_interface_page_holds_the_generated_variables():
     for name, component in COMPONENTS.items():
         assert f"### {name}\n" in page
         assert all(f"| `{v.name}` |" in page for v in component.variables)
+
+
+def test_each_fmu_carries_its_documentation(fmus):
+    from uvms_cosim.fmi.documentation import documentation_text
+
+    for name, path in fmus.items():
+        with zipfile.ZipFile(path) as zf:
+            text = zf.read("documentation/readme.md").decode("utf-8")
+            page = zf.read("documentation/index.html").decode("utf-8")
+        assert text == documentation_text(name, standalone=False)
+        assert text.startswith(readme.readme_text(name).rstrip("\n"))
+        assert "## Host requirements" in text
+        assert f"must run Python {sys.version_info.major}.{sys.version_info.minor}" in text
+        assert page.startswith("<!DOCTYPE html>") and "## Host requirements" in page

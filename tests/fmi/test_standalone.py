@@ -184,6 +184,9 @@ def test_archive_holds_the_runtime_its_licences_and_only_linux64(standalone):
                                                 ).read_text()
         numpy_licence = (licenses / "numpy" / "LICENSE.txt").read_text()
         assert "OpenBLAS" in numpy_licence  # the licences of what the numpy wheel bundles
+        guide = (fmu / "documentation" / "readme.md").read_text()
+        assert "## Host requirements" in guide and "carries its own Python" in guide
+        assert (fmu / "documentation" / "index.html").is_file()
         size = (fmu.parent / "fmus" / f"{name}.fmu").stat().st_size
         assert size < 40e6, f"{name}.fmu is {size / 1e6:.1f} MB"
 

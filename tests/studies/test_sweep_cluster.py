@@ -151,6 +151,16 @@ def test_sweep_gives_the_metrics_of_the_same_runs_one_by_one(client, fmu_dir, sc
                                       if r.scenario == label)
 
 
+def test_limit_runs_and_reports_only_the_first_cases(client, fmu_dir, scenarios, tmp_path):
+    sweep = write_sweep(tmp_path, scenarios, "[seeds]\ncount = 3\n[experiment]\nstop = 0.05\n")
+    spec = load_sweep(sweep)
+    first = expand_cases(spec)[:2]
+    outcome = run_sweep(spec, tmp_path / "out", client=client, fmu_dir=fmu_dir,
+                        progress_stream=None, limit=2)
+    assert (outcome.total, outcome.ran, outcome.done) == (2, 2, 2)
+    assert set(results(tmp_path / "out")) == {c.case_id for c in first}
+
+
 def test_invalid_parameter_is_a_failed_case_with_the_fmus_message(client, fmu_dir,
                                                                    scenarios, tmp_path):
     spec = load_sweep(write_sweep(tmp_path, scenarios, '[grid]\n"plant.m[1]" = [-1.0, 1.0]\n',
@@ -303,7 +313,7 @@ def test_sweep_on_a_dask_scheduler_and_worker_started_by_address(
                        cwd=tmp_path)
         assert done.returncode == 0, done.stderr
         assert "4 cases: 4 done, 0 failed" in done.stdout
-        assert "4/4 cases, 0 failed" in done.stderr  # the progress bar
+        assert done.stderr == ""  # no progress bar when stderr is not a terminal
     finally:
         for proc in reversed(procs):
             proc.send_signal(signal.SIGINT)
@@ -348,7 +358,7 @@ def test_cli_survives_ctrl_c_and_a_killed_client(fmu_dir, scenarios, tmp_path):
                                 stderr=subprocess.PIPE, text=True, start_new_session=True)
         deadline = time.monotonic() + 120
         while done_count(out / "sweep.sqlite") < after:
-            assert proc.poll() is None and time.monotonic() < deadline
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.05)
         if sig == signal.SIGINT:
             os.killpg(proc.pid, sig)
@@ -380,16 +390,6 @@ def test_cli_survives_ctrl_c_and_a_killed_client(fmu_dir, scenarios, tmp_path):
     assert manifest["files"] == sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
                                        if p.is_file() and p.name != ".uvms-cosim.json")
     assert "sweep.sqlite" in manifest["files"]
-
-
-def test_limit_runs_and_reports_only_the_first_cases(client, fmu_dir, scenarios, tmp_path):
-    sweep = write_sweep(tmp_path, scenarios, "[seeds]\ncount = 3\n[experiment]\nstop = 0.05\n")
-    spec = load_sweep(sweep)
-    first = expand_cases(spec)[:2]
-    outcome = run_sweep(spec, tmp_path / "out", client=client, fmu_dir=fmu_dir,
-                        progress_stream=None, limit=2)
-    assert (outcome.total, outcome.ran, outcome.done) == (2, 2, 2)
-    assert set(results(tmp_path / "out")) == {c.case_id for c in first}
 
 
 def test_list_prints_the_cases_and_runs_nothing(scenarios, tmp_path):

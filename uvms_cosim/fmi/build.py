@@ -25,18 +25,17 @@ import subprocess
 import sys
 import tempfile
 import zipfile
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from .declarations import COMPONENTS, Component
+from .documentation import write_documentation
+from .folders import FMUS_DIR
 from .model_description import COSIMULATION_OPTIONS, finalize
 from .runtime import Runtime
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 """The uvms_cosim package folder whose modules are copied into the FMUs."""
-
-FMUS_DIR = PACKAGE_DIR.parent / "fmus"
-"""The per-FMU folders (slave module, readme, reference results)."""
 
 EMBEDDED_PACKAGE = "uvms_cosim_embedded"
 """The folder of the FMU's resources that holds its copy of the package. Not named
@@ -58,18 +57,6 @@ def slave_module(name: str) -> Path:
     get the first one's class.
     """
     return FMUS_DIR / name / f"{name.lower()}_slave.py"
-
-
-def fmu_folders(root: Path | None = None, names: Iterable[str] | None = None
-                ) -> Iterator[tuple[str, Path]]:
-    """(name, folder) of the per-FMU folders ``<root>/<Name>``, created if missing.
-
-    ``root`` defaults to the repository's ``fmus`` folder, ``names`` to every FMU.
-    """
-    for name in COMPONENTS if names is None else names:
-        folder = Path(FMUS_DIR if root is None else root) / name
-        folder.mkdir(parents=True, exist_ok=True)
-        yield name, folder
 
 
 def embedded_modules(entry: str = SLAVE_ENTRY) -> list[str]:
@@ -229,6 +216,7 @@ def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = Tr
                                           standalone=runtime is not None)
         if runtime is not None:
             runtime.install(unzipped)
+        write_documentation(unzipped, name, standalone=runtime is not None)
         options: dict[str, object] = {"guard": guarded}
         if runtime is not None:
             options["standalone"] = True
@@ -307,7 +295,8 @@ def _build_in_subprocess(out_dir: Path, names: list[str], guard: bool,
 BUILD_RECORD = "resources/uvms_cosim_build.json"
 """The file inside each built FMU that records what it was built from."""
 
-GENERATOR_SOURCES = ("fmi/build.py", "fmi/model_description.py")
+GENERATOR_SOURCES = ("fmi/build.py", "fmi/model_description.py", "fmi/documentation.py",
+                     "fmi/readme.py")
 """Modules that shape an FMU without being embedded in it."""
 
 

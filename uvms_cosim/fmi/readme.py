@@ -15,6 +15,7 @@ from pathlib import Path
 from .. import __version__
 from . import reference
 from .declarations import COMPONENTS, Component
+from .folders import fmu_folders
 
 EQUATIONS: dict[str, str] = {
     "UvmsArm": """\
@@ -200,8 +201,6 @@ def write_readmes(root: Path | None = None, names: Iterable[str] | None = None) 
     -------
     The paths written.
     """
-    from .build import fmu_folders
-
     out = []
     for name, folder in fmu_folders(root, names):
         for path, text in ((folder / "readme.md", readme_text(name)),

@@ -33,6 +33,7 @@ import numpy as np
 
 from .components import build
 from .declarations import COMPONENTS
+from .folders import fmu_folders
 
 START_TIME = 0.0
 STEP_SIZE = 1e-3
@@ -181,8 +182,6 @@ def write_references(root: Path | None = None, names: Iterable[str] | None = Non
     -------
     The paths written.
     """
-    from .build import fmu_folders
-
     written = []
     for name, folder in fmu_folders(root, names):
         in_names, table = input_table(name)
