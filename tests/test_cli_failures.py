@@ -68,9 +68,12 @@ def test_a_diverged_run_is_a_marked_partial_result_with_its_cause(tmp_path, fmu_
     if in_process:
         assert log == [f"plant [Error] logStatusError: doStep {cause}"]
     else:
-        # The slave's own line first, then what pythonfmu's binary and the guard add.
-        assert log[0] == f"plant [Error] logStatusError: plant: fmi2DoStep {cause}"
-        assert any("fmi2DoStep failed in the Python model" in line for line in log[1:])
+        # The slave's own line is the first error, then what pythonfmu's binary and the
+        # guard add (information lines, such as which Python the FMU runs on, may come
+        # before it).
+        errors = [line for line in log if " [Error] " in line]
+        assert errors[0] == f"plant [Error] logStatusError: plant: fmi2DoStep {cause}"
+        assert any("fmi2DoStep failed in the Python model" in line for line in errors[1:])
         assert not any("is not allowed" in line for line in log)
 
 

@@ -73,8 +73,9 @@ def failure_cause(exc: BaseException) -> str:
     if not inside:
         return text
     frame = inside[-1]
-    where = os.path.relpath(os.path.realpath(frame.filename), os.path.dirname(_PACKAGE_DIR))
-    return f"{text} ({where.replace(os.sep, '/')}, line {frame.lineno})"
+    # Named as in the source tree: the FMU's copy of the package has another folder name.
+    where = os.path.relpath(os.path.realpath(frame.filename), _PACKAGE_DIR)
+    return f"{text} (uvms_cosim/{where.replace(os.sep, '/')}, line {frame.lineno})"
 
 
 def _as_slice(vrs: list[int]) -> slice | None:
