@@ -98,6 +98,22 @@ def test_compare_marks_the_failed_run_in_every_row(tmp_path, fmu_dir):
     assert (out / "paper-nn" / "log.txt").is_file()
 
 
+@pytest.mark.fmi
+@pytest.mark.parametrize("in_process", [False, True])
+def test_outputs_that_are_not_finite_at_the_start_are_bad_input(tmp_path, fmu_dir, in_process):
+    done = cli("run", scenario(tmp_path, "paper-pd", 0.01, 1e-3), "--out", tmp_path / "out",
+               "--fmu-dir", fmu_dir, "--set", "ctrl.lambda2=1e308", "--set", "plant.q0[1]=3",
+               *(["--in-process"] if in_process else []))
+    assert done.returncode == 2
+    call, status = ("computing the outputs", "") if in_process else (
+        "fmi2GetReal", " (fmi2GetReal returned error)")
+    assert done.stderr.splitlines() == [
+        f"uvms-cosim: error: {tmp_path / 'paper-pd.toml'}: ctrl (PDController): {call} at t = "
+        "0 s: the PD controller's output u_e is not finite (-inf, 1.83697e-14, 300): the "
+        f"closed loop diverged{status}"]
+    assert not (tmp_path / "out").exists()
+
+
 def _build_from_copy(tmp_path: Path, edit) -> Path:
     """Build the four FMUs from a copy of the package that ``edit`` changed."""
     root = tmp_path / "checkout"

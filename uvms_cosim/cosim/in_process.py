@@ -110,7 +110,8 @@ def run_in_process(system: System, progress: Callable[[int, int], None] | None =
     ScenarioError
         If the scenario is not the standard closed loop (see :func:`check`).
     InitializationError
-        If a component rejects its parameters (the message is the component's).
+        If a component rejects its parameters (the message is the component's), or
+        its outputs at the start are not finite.
 
     A component that diverges ends the run as the master ends a run whose FMU
     fails: the rows so far, and ``partial`` naming the instance, time and cause.
@@ -143,7 +144,10 @@ def run_in_process(system: System, progress: Callable[[int, int], None] | None =
     inst = roles[failure.component]
     call = "doStep" if failure.call == "step" else "computing the outputs"
     message = f"{call} at t = {failure.time:.6g} s: {failure.message}"
-    partial = {"time": failure.time, "instance": inst,
-               "reason": f"{inst} ({system.models[inst].model_name}): {message}"}
+    reason = f"{inst} ({system.models[inst].model_name}): {message}"
+    if failure.call == "output" and failure.steps == 0:
+        # The master exchanges the start values during initialization.
+        raise InitializationError(reason)
+    partial = {"time": failure.time, "instance": inst, "reason": reason}
     log = [LogMessage(inst, "Error", "logStatusError", message)]
     return RunResult(result.time, system.columns(), data, failure.steps, wall, partial, log)
