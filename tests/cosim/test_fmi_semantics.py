@@ -89,6 +89,18 @@ def test_an_fmu_that_ends_its_model_stops_the_run_with_its_last_row(tmp_path, ta
 
 
 @pytest.mark.fmi
+def test_an_fmu_that_ends_without_progress_leaves_the_row_before_as_the_last(tmp_path,
+                                                                             tank_fmu):
+    path = _tank_scenario(tmp_path, tank_fmu, ONE_TANK.replace("inflow = 0.3,",
+                                                               "inflow = 0.3, v0 = 1.0,"))
+    result = run(_system(path))  # full from the start: the first step ends at t = 0
+    assert result.partial is None
+    assert (result.steps, result.time.tolist()) == (0, [0.0])
+    assert result.data.tolist() == [[1.0, 0.0, 2.0, 1.0]]
+    assert result.stopped_early["time"] == 0.0
+
+
+@pytest.mark.fmi
 def test_the_other_fmus_finish_the_step_in_which_one_ended(tmp_path, tank_fmu):
     path = _tank_scenario(tmp_path, tank_fmu, """
 connections = [["a.valve_state", "b.valve"]]

@@ -715,6 +715,7 @@ def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi:
                         stopped = _stop_record(instances[inst], end, t, log)
             done = k + 1
             if stopped is not None and stopped["time"] <= t:
+                done = k  # the FMU did not get past t: the row at t is the last
                 break
             if progress is not None and done % stride == 0:
                 progress(done, n)
@@ -737,7 +738,8 @@ def _terminated_at(instance: _Instance, exc: Exception, t: float,
                    step_log: list[LogMessage]) -> float | None:
     """When a doStep from t that raised ``exc`` is the FMU asking to end the simulation
     (fmi2Discard, then fmi2GetBooleanStatus(fmi2Terminated) true), the time it reached:
-    its fmi2LastSuccessfulTime (t when it cannot say). Otherwise None: a failure.
+    its fmi2LastSuccessfulTime, not before t (t when it cannot say). Otherwise None: a
+    failure.
 
     A step for which the FMU logged an error is a failure even so: pythonfmu, for one,
     answers fmi2Terminated true after every step its model refused.
@@ -757,7 +759,7 @@ def _terminated_at(instance: _Instance, exc: Exception, t: float,
         end = float(instance.fmu.getRealStatus(fmi2LastSuccessfulTime))
     except Exception:
         return t
-    return end if math.isfinite(end) else t
+    return max(end, t) if math.isfinite(end) else t
 
 
 def _stop_record(instance: _Instance, end: float, t: float, log: list[LogMessage]) -> dict:
