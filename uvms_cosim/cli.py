@@ -54,7 +54,7 @@ def build_command(out: Path) -> int:
     """``uvms-cosim build``: build every built-in FMU into ``out``."""
     from .fmi.build import build_fmus
 
-    check_fmu_dir(out, create=Path(out) == DEFAULT_FMU_DIR, option="--out")
+    check_fmu_dir(out, must_exist=False, option="--out")
     for path in build_fmus(Path(out)):
         print(path)
     return 0

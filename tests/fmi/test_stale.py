@@ -35,23 +35,23 @@ def test_the_digest_covers_options_and_differs_per_fmu():
         source_digest("NNController", {"guard": True})
 
 
-def test_a_folder_of_fmus_that_is_a_file_or_has_no_parent_is_refused(tmp_path):
+def test_a_folder_of_fmus_that_is_a_file_or_missing_is_refused(tmp_path):
     file = tmp_path / "fmus"
     file.write_text("x", encoding="utf-8")
     with pytest.raises(FmuDirError) as info:
-        check_fmu_dir(file)
+        check_fmu_dir(file, must_exist=False)
     assert str(info.value) == f"--fmu-dir {file}: is a file; expected a folder of FMUs"
-    lost = tmp_path / "no" / "such" / "fmus"
+    with pytest.raises(FmuDirError) as info:
+        check_fmu_dir(file / "fmus", must_exist=False)
+    assert str(info.value) == f"--fmu-dir {file / 'fmus'}: {file} is a file, not a folder"
+    lost = tmp_path / "no" / "fmus"
     with pytest.raises(FmuDirError) as info:
         check_fmu_dir(lost)
-    assert str(info.value) == (f"--fmu-dir {lost}: its parent folder {lost.parent} does "
-                               "not exist; expected a folder of FMUs or a new folder in an "
-                               "existing one")
-    with pytest.raises(FmuDirError) as info:
-        check_fmu_dir(file / "fmus", create=True)
-    assert str(info.value) == f"--fmu-dir {file / 'fmus'}: {file} is a file, not a folder"
-    check_fmu_dir(lost, create=True)  # the default folder: created when FMUs are built
-    check_fmu_dir(tmp_path / "new")
+    assert str(info.value) == (f"--fmu-dir {lost}: no such folder; build the FMUs there with "
+                               f"'uvms-cosim build --out {lost}', or leave out --fmu-dir for "
+                               "the default folder")
+    check_fmu_dir(lost, must_exist=False)  # the default folder: made when FMUs are built
+    check_fmu_dir(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fmus"]
 
 
@@ -145,7 +145,7 @@ def test_an_edited_gain_default_rebuilds_the_fmus_or_is_refused(tmp_path, fmus):
 
 
 @pytest.mark.parametrize("command", ["run", "validate", "export-ssp", "sweep", "build"])
-def test_every_command_refuses_an_fmu_dir_that_is_a_file_or_has_no_parent(tmp_path, command):
+def test_every_command_refuses_an_fmu_dir_that_is_a_file_or_missing(tmp_path, command):
     (tmp_path / "fmus").write_text("x", encoding="utf-8")
     scenario = REPO / "scenarios" / "paper-pd.toml"
     sweep = tmp_path / "sweep.toml"
@@ -155,10 +155,13 @@ def test_every_command_refuses_an_fmu_dir_that_is_a_file_or_has_no_parent(tmp_pa
             "sweep": ("sweep", sweep, "--out", "out"), "build": ("build",)}[command]
     option = "--out" if command == "build" else "--fmu-dir"
     prefix = "uvms-cosim sweep: " if command == "sweep" else "uvms-cosim: error: "
-    for folder, problem in (
-            ("fmus", "is a file; expected a folder of FMUs"),
-            ("no/fmus", f"its parent folder {tmp_path / 'no'} does not exist; expected a "
-                        "folder of FMUs or a new folder in an existing one")):
+    cases = [("fmus", "is a file; expected a folder of FMUs"),
+             ("fmus/x", "fmus is a file, not a folder")]
+    if command != "build":  # build makes its --out folder
+        cases.append(("no/fmus", "no such folder; build the FMUs there with 'uvms-cosim "
+                                 "build --out no/fmus', or leave out --fmu-dir for the "
+                                 "default folder"))
+    for folder, problem in cases:
         done = cli(*args, option, folder, cwd=tmp_path)
         assert (done.returncode, done.stderr) == (2, f"{prefix}{option} {folder}: {problem}\n")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fmus", "sweep.toml"]

@@ -30,15 +30,15 @@ class Prepared:
 def ready_fmus(names: Iterable[str], fmu_dir: Path, rebuild: bool = True) -> None:
     """Make the built-in FMUs ``names`` ready in ``fmu_dir``: built if missing, rebuilt if stale.
 
-    The default folder is created with its parents; another one must be a folder or
-    a new folder in an existing one. ``rebuild=False`` refuses stale FMUs instead.
+    The default folder is created with its parents when missing; another one must
+    exist. ``rebuild=False`` refuses stale FMUs instead.
 
     Raises
     ------
     FmuDirError
         For an unusable ``fmu_dir``, or a stale FMU with ``rebuild=False``.
     """
-    check_fmu_dir(fmu_dir, create=Path(fmu_dir) == DEFAULT_FMU_DIR)
+    check_fmu_dir(fmu_dir, must_exist=Path(fmu_dir) != DEFAULT_FMU_DIR)
     ensure_fmus(names, fmu_dir, rebuild=rebuild)
 
 

@@ -38,11 +38,12 @@ def stale_reason(name: str, fmu: Path) -> str | None:
     return None
 
 
-def check_fmu_dir(fmu_dir: Path, *, create: bool = False, option: str = "--fmu-dir") -> None:
-    """Refuse a folder of FMUs that is a file, or whose parent folder does not exist.
+def check_fmu_dir(fmu_dir: Path, *, must_exist: bool = True,
+                  option: str = "--fmu-dir") -> None:
+    """Refuse a folder of FMUs that is a file, or (``must_exist``) that does not exist.
 
-    ``create``: the folder may lack its parents too; they are made with it when FMUs
-    are built (the default folder).
+    ``must_exist=False``: a missing folder is made, with its parents, when the FMUs
+    are built into it (the default folder, ``uvms-cosim build --out``).
 
     Raises
     ------
@@ -57,10 +58,10 @@ def check_fmu_dir(fmu_dir: Path, *, create: bool = False, option: str = "--fmu-d
             if not folder.is_dir():
                 raise FmuDirError(f"{option} {fmu_dir}: {folder} is a file, not a folder")
             break
-    parent = Path(fmu_dir.absolute()).parent
-    if not (create or fmu_dir.is_dir() or parent.is_dir()):
-        raise FmuDirError(f"{option} {fmu_dir}: its parent folder {parent} does not exist; "
-                          "expected a folder of FMUs or a new folder in an existing one")
+    if must_exist and not fmu_dir.is_dir():
+        raise FmuDirError(f"{option} {fmu_dir}: no such folder; build the FMUs there with "
+                          f"'uvms-cosim build --out {fmu_dir}', or leave out {option} for "
+                          "the default folder")
 
 
 def ensure_fmus(names: Iterable[str], fmu_dir: Path, *, rebuild: bool = True,
