@@ -20,6 +20,7 @@ from __future__ import annotations
 import ast
 import hashlib
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -147,7 +148,9 @@ def _zip_dir(folder: Path, target: Path) -> None:
     """Zip ``folder`` into ``target`` byte for byte reproducibly."""
     files = sorted(p for p in folder.rglob("*")
                    if p.is_file() and "__pycache__" not in p.relative_to(folder).parts)
-    tmp = target.with_suffix(".fmu.part")
+    # One part file per process: commands that rebuild a stale FMU at the same time
+    # must not write into each other's file; the last complete one wins.
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.part")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for path in files:
             info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=_ZIP_DATE)
