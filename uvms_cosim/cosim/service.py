@@ -9,7 +9,6 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..fmi.stale import check_fmu_dir, ensure_fmus
 from .master import AlgebraicLoopError, RunResult, exchange_order, run
 from .progress import Progress
 from .scenario import Scenario, ScenarioError, System, load_models, load_scenario, resolve
@@ -38,6 +37,11 @@ def ready_fmus(names: Iterable[str], fmu_dir: Path, rebuild: bool = True) -> Non
     FmuDirError
         For an unusable ``fmu_dir``, or a stale FMU with ``rebuild=False``.
     """
+    # Imported here: sweep workers import this module but never build, and a worker
+    # may resolve uvms_cosim.fmi to the package copy inside an FMU, which has no
+    # build code.
+    from ..fmi.stale import check_fmu_dir, ensure_fmus
+
     check_fmu_dir(fmu_dir, must_exist=Path(fmu_dir) != DEFAULT_FMU_DIR)
     ensure_fmus(names, fmu_dir, rebuild=rebuild)
 
