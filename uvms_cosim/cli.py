@@ -63,8 +63,7 @@ def build_command(out: Path, standalone: bool = False) -> int:
     stdout, each FMU's size to stderr."""
     from .fmi.build import build_fmus
 
-    check_fmu_dir(out, create=Path(out) in (DEFAULT_FMU_DIR, STANDALONE_FMU_DIR),
-                  option="--out")
+    check_fmu_dir(out, must_exist=False, option="--out")
     for path in build_fmus(Path(out), standalone=standalone):
         print(path)
         print(f"{path.name}: {path.stat().st_size / 1e6:.1f} MB", file=sys.stderr)

@@ -9,7 +9,6 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..fmi.stale import check_fmu_dir, ensure_fmus
 from .master import AlgebraicLoopError, RunResult, exchange_order, run
 from .progress import Progress
 from .scenario import (
@@ -38,15 +37,20 @@ class Prepared:
 def ready_fmus(names: Iterable[str], fmu_dir: Path, rebuild: bool = True) -> None:
     """Make the built-in FMUs ``names`` ready in ``fmu_dir``: built if missing, rebuilt if stale.
 
-    The default folder is created with its parents; another one must be a folder or
-    a new folder in an existing one. ``rebuild=False`` refuses stale FMUs instead.
+    The default folder is created with its parents when missing; another one must
+    exist. ``rebuild=False`` refuses stale FMUs instead.
 
     Raises
     ------
     FmuDirError
         For an unusable ``fmu_dir``, or a stale FMU with ``rebuild=False``.
     """
-    check_fmu_dir(fmu_dir, create=Path(fmu_dir) == DEFAULT_FMU_DIR)
+    # Imported here: sweep workers import this module but never build, and a worker
+    # may resolve uvms_cosim.fmi to the package copy inside an FMU, which has no
+    # build code.
+    from ..fmi.stale import check_fmu_dir, ensure_fmus
+
+    check_fmu_dir(fmu_dir, must_exist=Path(fmu_dir) != DEFAULT_FMU_DIR)
     ensure_fmus(names, fmu_dir, rebuild=rebuild)
 
 
