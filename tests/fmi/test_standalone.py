@@ -326,7 +326,8 @@ CTYPES_HOST = r"""
 import ctypes, os, sys, threading
 # Runs each FMU given as LIBRARY GUID RESOURCES VR=VALUE,... OUT_VR,... in turn in this
 # process (1 s at 1 ms); prints "fmu K" and "time,outputs" rows. HOP=1: each step on a
-# new thread of this process.
+# new thread of this process. DELETE_FIRST=1: the first FMU's unzipped folder is
+# deleted once it is freed, as hosts that unzip an FMU per run do.
 D = ctypes.c_double
 Logger = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
                           ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p)
@@ -371,6 +372,9 @@ for k in range(len(args) // 5):
             step(s)
     assert fmu.fmi2Terminate(c) == 0
     fmu.fmi2FreeInstance(c)
+    if k == 0 and os.environ.get("DELETE_FIRST"):
+        import shutil
+        shutil.rmtree(os.path.dirname(os.path.dirname(os.path.dirname(library))))
 """
 
 
@@ -398,21 +402,22 @@ def test_python_host_of_another_version_runs_standalone_fmus(standalone, tmp_pat
                                                              hop):
     """A host of another Python version: the bundled runtime runs in a link-map namespace
     of its own, which the next FMUs find again (a second copy of the same FMU, as a
-    host that unzips an FMU per run has, and another FMU); the outputs are those of
-    the build's Python."""
+    host that unzips an FMU per run has, and another FMU), even after the folder of
+    the FMU that started it is gone; the outputs are those of the build's Python."""
     import shutil
 
-    copy = tmp_path / "PDController-again"
-    shutil.copytree(standalone["PDController"], copy)
-    fmus = [(standalone["PDController"], "PDController"), (copy, "PDController"),
-            (standalone["NNController"], "NNController")]
-    arguments = [a for fmu, name in fmus for a in ctypes_arguments(fmu, name)]
-    env = {"PATH": "/usr/bin:/bin", **({"HOP": "1"} if hop else {})}
     runs = {}
     for host in (python, Path(sys.executable)):
+        first = tmp_path / host.name / "PDController"
+        shutil.copytree(standalone["PDController"], first)
+        fmus = [(first, "PDController"), (standalone["PDController"], "PDController"),
+                (standalone["NNController"], "NNController")]
+        arguments = [a for fmu, name in fmus for a in ctypes_arguments(fmu, name)]
+        env = {"PATH": "/usr/bin:/bin", "DELETE_FIRST": "1", **({"HOP": "1"} if hop else {})}
         done = subprocess.run([str(host), "-I", "-c", CTYPES_HOST, *arguments],
                               capture_output=True, text=True, timeout=600, env=env)
         assert done.returncode == 0, done.stderr
+        assert not first.exists()
         runs[host] = done
     other, own = runs[python], runs[Path(sys.executable)]
     assert other.stdout == own.stdout
@@ -421,8 +426,8 @@ def test_python_host_of_another_version_runs_standalone_fmus(standalone, tmp_pat
                               "print(platform.python_version())"],
                              capture_output=True, text=True, check=True).stdout.strip()
     ours = ".".join(map(str, sys.version_info[:3]))
-    home = (standalone["PDController"] / "binaries" / "linux64" / ".." / ".." / "resources"
-            / runtime.RUNTIME_DIR)
+    home = (tmp_path / python.name / "PDController" / "binaries" / "linux64" / ".." / ".."
+            / "resources" / runtime.RUNTIME_DIR)
     origins = [line for line in other.stderr.splitlines() if " runs on " in line]
     assert origins == [
         f"[0] fmi2Instantiate: instance 'py' runs on Python {ours} started from {home}, in "

@@ -14,6 +14,8 @@ A standalone FMU runs where no Python is installed: its FMI guard loads the bund
 ``site-packages/``
     numpy (its Python files as ``.pyc``, without tests and build-time parts) and the
     shared libraries its wheel bundles.
+``preload.txt``
+    the names of those modules, which the guard imports as the interpreter starts.
 
 What the code imports is found by running it: a child interpreter, as isolated as the
 embedded one, loads the FMUs' slave classes, takes an instance of each through the
@@ -47,6 +49,9 @@ LIB_DYNLOAD = "lib-dynload"
 SITE_PACKAGES = "site-packages"
 HOME_PATHS = (STDLIB_ZIP, LIB_DYNLOAD, SITE_PACKAGES)
 """The embedded interpreter's module search path, relative to its home."""
+PRELOAD = "preload.txt"
+"""The bundled modules the FMUs import, one a line: imported as the interpreter starts,
+so that FMUs sharing it never need the files of the FMU that started it."""
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _NUMPY_LEFT_OUT = ("numpy/f2py", "numpy/_pyinstaller", "numpy/_core/include",
@@ -184,6 +189,9 @@ class Runtime:
                                                            else ".py"))))
         (home / self.libpython.name).write_bytes(self._strip(self.libpython))
         self._write_stdlib(home / STDLIB_ZIP, modules)
+        bundled = sorted(name for name, origin in modules.items() if origin
+                         and self._bundles(Path(origin)))
+        (home / PRELOAD).write_text("".join(f"{name}\n" for name in bundled))
         fallbacks = {str(p) for name in _FALLBACKS for p in self.dynload.glob(f"{name}.*.so")}
         for origin in sorted({o for o in modules.values() if o} | fallbacks):
             path = Path(origin)
@@ -193,6 +201,12 @@ class Runtime:
             self._write_numpy(home / SITE_PACKAGES)
         self._write_licenses(fmu_dir / "documentation" / "licenses")
         return home
+
+    def _bundles(self, origin: Path) -> bool:
+        """Whether the module file ``origin`` is one the runtime carries."""
+        numpy = self.site / "numpy"
+        return ((self.stdlib in origin.parents and "site-packages" not in origin.parts)
+                or origin.parent == self.dynload or numpy in origin.parents)
 
     def _strip(self, library: Path) -> bytes:
         if library not in self._stripped:

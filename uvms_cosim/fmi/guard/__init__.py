@@ -19,10 +19,13 @@ and its ``PYTHONHOME`` / ``PYTHONPATH`` are ignored. Two variables are read:
 ``UVMS_COSIM_PYTHONPATH``
     Entries searched first (':'-separated).
 
-Inside a Python process (fmpy, libcosimpy) the running interpreter is used; it must be
-the builder's Python version, else fmi2Instantiate returns NULL and says so. Each host
-thread that calls in gets a Python thread state kept across calls, and the GIL is
-released between calls.
+Inside a Python process (fmpy, libcosimpy) the running interpreter is used when it is
+the builder's Python version. Beside another version, a standalone FMU loads its
+runtime and pythonfmu's binary into a link-map namespace of their own (``dlmopen``),
+which the next FMUs of the process find again; the normal build returns NULL from
+fmi2Instantiate and says why. Each host thread that calls in gets a Python thread
+state kept across calls (released when the thread ends, or when it frees the last
+instance), and the GIL is released between calls.
 """
 
 from .build import FORWARD_SUFFIX, PythonEnvironment, compile_guard, generate_header, install

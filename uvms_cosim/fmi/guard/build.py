@@ -48,6 +48,8 @@ class PythonEnvironment:
         checked before the interpreter is started.
     standalone : True when the runtime is the FMU's own (then the guard does not link
         libpython: it loads the bundled one by path).
+    preload : inside the home, the list of modules imported when the interpreter
+        starts, or "".
     """
 
     home: str
@@ -57,6 +59,7 @@ class PythonEnvironment:
     home_paths: tuple[str, ...]
     stdlib_probe: str
     standalone: bool = False
+    preload: str = ""
 
     @classmethod
     def current(cls) -> PythonEnvironment:
@@ -96,7 +99,8 @@ class PythonEnvironment:
 
         current = cls.current()
         return cls(runtime.RUNTIME_DIR, (), Path(current.soname), current.soname,
-                   runtime.HOME_PATHS, runtime.STDLIB_ZIP, standalone=True)
+                   runtime.HOME_PATHS, runtime.STDLIB_ZIP, standalone=True,
+                   preload=runtime.PRELOAD)
 
 
 def _c_string(text: str) -> str:
@@ -195,6 +199,7 @@ def generate_header(component: Component, model_identifier: str, guid: str,
         f"#define GUARD_LIBPYTHON_PATH {_c_string(str(python.libpython))}",
         f"#define GUARD_HOME_PATHS {', '.join(_c_string(p) for p in python.home_paths)}",
         f"#define GUARD_STDLIB_PROBE {_c_string(python.stdlib_probe)}",
+        f"#define GUARD_PRELOAD {_c_string(python.preload)}",
         f"#define GUARD_CAN_GET_AND_SET_FMU_STATE {int(can_get_and_set_state)}",
         f"#define GUARD_CAN_SERIALIZE_FMU_STATE {int(can_serialize_state)}",
         f"#define GUARD_N_VARIABLES {len(component.variables)}",

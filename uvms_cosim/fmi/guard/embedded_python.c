@@ -30,7 +30,8 @@
     X(PyWideStringList_Append) X(Py_InitializeFromConfig) X(PyConfig_Clear) \
     X(PyStatus_Exception) X(Py_DecodeLocale) X(PyMem_RawFree) X(PyEval_SaveThread) \
     X(PyEval_RestoreThread) X(PyGILState_GetThisThreadState) X(PyGILState_Ensure) \
-    X(PyThreadState_Clear) X(PyThreadState_DeleteCurrent)
+    X(PyThreadState_Clear) X(PyThreadState_DeleteCurrent) X(PyImport_ImportModule) \
+    X(Py_DecRef) X(PyErr_Clear)
 
 #define DECLARE_POINTER(name) __typeof__(&name) name;
 static struct {
@@ -175,8 +176,10 @@ static void *load_isolated(const char *library, char *error, size_t size)
         return NULL;
     }
     pthread_key_delete(host_next);
-    /* Keys from 32 on live in blocks that each libc frees on its own at thread end. */
-    if (host_next + 4 + 8 > 32) {
+    /* Keys from 32 on live in blocks that each libc frees on its own at thread end; the
+     * host may create keys later, up to the reserved ones. */
+    const pthread_key_t reserve = host_next + 4 > 20 ? host_next + 4 : 20;
+    if (reserve + 8 > 32) {
         snprintf(error, size, "the host uses too many thread-specific keys (%u) to run the "
                               "Python runtime beside its own", (unsigned)host_next);
         return NULL;
@@ -186,13 +189,37 @@ static void *load_isolated(const char *library, char *error, size_t size)
             snprintf(error, size, "no thread-specific key is left in the runtime's namespace");
             return NULL;
         }
-    } while (guest_key < host_next + 4);
+    } while (guest_key < reserve);
     return handle;
 }
 
 void *embedded_python_load(const char *path, int flags)
 {
     return guest == LM_ID_BASE ? dlopen(path, flags) : dlmopen(guest, path, flags);
+}
+
+/* Imports the modules listed in the runtime, so that FMUs sharing this interpreter
+ * never need the runtime's files again: a host may delete the unzipped FMU that
+ * started it (fmpy's simulate_fmu does) while others go on. A module that fails to
+ * import is left to fail where it is used. */
+static void preload(const embedded_python_setup *setup)
+{
+    if (!setup->preload[0])
+        return;
+    char path[PATH_MAX], name[512];
+    snprintf(path, sizeof path, "%s/%s", setup->home, setup->preload);
+    FILE *list = fopen(path, "r");
+    if (!list)
+        return;
+    while (fgets(name, sizeof name, list)) {
+        name[strcspn(name, "\r\n")] = '\0';
+        PyObject *module = name[0] ? py.PyImport_ImportModule(name) : NULL;
+        if (module)
+            py.Py_DecRef(module);
+        else
+            py.PyErr_Clear();
+    }
+    fclose(list);
 }
 
 static int start_here(const embedded_python_setup *setup, char *error, size_t size)
@@ -245,6 +272,7 @@ static int start_here(const embedded_python_setup *setup, char *error, size_t si
                  status.err_msg ? status.err_msg : "unknown error");
         return -1;
     }
+    preload(setup);
     /* This thread keeps its state (it is the interpreter's main one); the GIL is
      * released until a call needs it. */
     py.PyEval_SaveThread();
@@ -296,7 +324,10 @@ int embedded_python_start(const embedded_python_setup *setup, char *error, size_
         int failed = use_host(setup, &used, start_error, sizeof start_error);
         if (!failed && !used)
             failed = start_here(setup, start_error, sizeof start_error);
-        if (!failed && pthread_key_create(&state_key, release_state_at_thread_end)) {
+        /* Isolated, pythonfmu's own thread state per call is used on threads other than
+         * the first: a key of the host's libc per FMU would run into the runtime's. */
+        if (!failed && !isolate
+            && pthread_key_create(&state_key, release_state_at_thread_end)) {
             snprintf(start_error, sizeof start_error, "no thread-specific key is left");
             failed = 1;
         }
@@ -318,7 +349,7 @@ void embedded_python_attach(void)
     if (guest_ctype_init)
         guest_ctype_init();
     /* A host thread that runs Python code has its own state; pythonfmu uses it. */
-    if (!py.PyGILState_GetThisThreadState()) {
+    if (!isolate && !py.PyGILState_GetThisThreadState()) {
         py.PyGILState_Ensure();
         pthread_setspecific(state_key, py.PyEval_SaveThread());
     }
@@ -327,7 +358,7 @@ void embedded_python_attach(void)
 
 void embedded_python_detach(void)
 {
-    if (!thread_attached)
+    if (!thread_attached || isolate)
         return;
     PyThreadState *state = pthread_getspecific(state_key);
     if (state) {

@@ -17,6 +17,8 @@ typedef struct {
     const char *version;      /* "3.11": the Python this FMU's binary was built for */
     int may_isolate;          /* beside a host Python of another version, load the
                                  runtime into a link-map namespace of its own */
+    const char *preload;      /* relative to home: modules to import at start, one a
+                                 line, or "" */
 } embedded_python_setup;
 
 /* Makes an interpreter available to this process, once; later calls return the first

@@ -88,7 +88,7 @@ static int start_python(char *error, size_t size)
     const embedded_python_setup setup = {
         library, home, GUARD_STDLIB_PROBE, home_paths,
         sizeof home_paths / sizeof *home_paths, GUARD_PYTHONPATH, first ? first : "",
-        GUARD_PYTHON_VERSION, GUARD_STANDALONE};
+        GUARD_PYTHON_VERSION, GUARD_STANDALONE, GUARD_PRELOAD};
     return embedded_python_start(&setup, error, size);
 }
 
