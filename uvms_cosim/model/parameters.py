@@ -284,3 +284,121 @@ class PDParameters:
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"pd.{name} must be finite, got {getattr(self, name)}")
         _check_u_max("pd", self.u_max)
+
+
+Vector6 = tuple[float, float, float, float, float, float]
+
+
+def _check_vector6(owner: str, name: str, value: Vector6) -> None:
+    if len(value) != 6:
+        raise ValueError(f"{owner}.{name} must have 6 elements, got {len(value)}")
+    for k, v in enumerate(value, start=1):
+        if not math.isfinite(v):
+            raise ValueError(f"{owner}.{name}[{k}] must be finite, got {v}")
+
+
+@dataclass(frozen=True)
+class VehicleParameters:
+    """Rigid body, hydrodynamics and restoring forces of a 6-DOF vehicle.
+
+    World frame z up, body frame x forward, y to port, z up (FLU); the body origin is
+    the reference point of every coefficient. The published diagonal coefficients of
+    a north-east-down / forward-right-down model are valid unchanged in these frames
+    (``docs/model.md``). Six-vectors are ordered (surge, sway, heave, roll, pitch, yaw).
+
+    Attributes
+    ----------
+    mass : kg.
+    inertia : principal moments (Ixx, Iyy, Izz) about the centre of gravity, body
+        axes, kg m^2.
+    r_g, r_b : centres of gravity and buoyancy in the body frame, m.
+    volume : displaced volume, m^3.
+    rho : water density, kg/m^3.
+    gravity : gravitational acceleration along -z of the world, m/s^2.
+    added_mass : diagonal of M_A, kg (1-3) and kg m^2 (4-6).
+    linear_damping : diagonal of D_l, N s/m and N m s/rad.
+    quadratic_damping : diagonal of D_q (D = D_l + D_q |nu_r|), N s^2/m^2 and N m s^2.
+    current : constant ocean current in the world frame, m/s.
+    """
+
+    mass: float = 1862.87
+    inertia: Vector3 = (525.39, 794.2, 691.23)
+    r_g: Vector3 = (0.0, 0.0, 0.0)
+    r_b: Vector3 = (0.0, 0.0, 0.3)
+    volume: float = 1.83826
+    rho: float = 1028.0
+    gravity: float = 9.81
+    added_mass: Vector6 = (779.79, 1222.0, 3659.9, 534.9, 842.69, 224.32)
+    linear_damping: Vector6 = (74.82, 69.48, 728.4, 268.8, 309.77, 105.0)
+    quadratic_damping: Vector6 = (748.22, 992.53, 1821.01, 672.0, 774.44, 523.27)
+    current: Vector3 = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        _as_vectors(self)
+        owner = "vehicle"
+        for name in ("inertia", "r_g", "r_b", "current"):
+            _check_vector(owner, name, getattr(self, name))
+        for name in ("added_mass", "linear_damping", "quadratic_damping"):
+            _check_vector6(owner, name, getattr(self, name))
+            _check_non_negative(owner, name, getattr(self, name))
+        _check_positive(owner, "mass", self.mass)
+        _check_positive(owner, "inertia", self.inertia)
+        for name in ("volume", "rho", "gravity"):
+            _check_non_negative(owner, name, getattr(self, name))
+
+    @property
+    def weight(self) -> float:
+        """m g, N."""
+        return self.mass * self.gravity
+
+    @property
+    def buoyancy(self) -> float:
+        """rho g V, N."""
+        return self.rho * self.gravity * self.volume
+
+
+VEHICLE_PRESETS: dict[str, VehicleParameters] = {
+    # UUV Simulator's RexROV, a work-class ROV.
+    "rexrov": VehicleParameters(),
+    # BlueROV2 Heavy: von Benzon et al., J. Mar. Sci. Eng. 10(12):1898, 2022.
+    "bluerov2-heavy": VehicleParameters(
+        mass=13.5,
+        inertia=(0.26, 0.23, 0.37),
+        r_g=(0.0, 0.0, 0.0),
+        r_b=(0.0, 0.0, 0.01),
+        volume=0.0134,
+        rho=1000.0,
+        added_mass=(6.36, 7.12, 18.68, 0.189, 0.135, 0.222),
+        linear_damping=(13.7, 0.0, 33.0, 0.0, 0.8, 0.0),
+        quadratic_damping=(141.0, 217.0, 190.0, 1.19, 0.47, 1.5),
+    ),
+}
+"""The vehicle presets by name; their sources are given in ``docs/model.md``."""
+
+
+def vehicle_preset(name: str) -> VehicleParameters:
+    """The preset ``name`` (one of :data:`VEHICLE_PRESETS`)."""
+    try:
+        return VEHICLE_PRESETS[name]
+    except KeyError:
+        known = ", ".join(sorted(VEHICLE_PRESETS))
+        raise ValueError(f"vehicle preset must be one of {known}, got {name!r}") from None
+
+
+@dataclass(frozen=True)
+class MountParameters:
+    """Pose of the arm's frame 0 (joint 1 on its z axis) in the vehicle's body frame.
+
+    Attributes
+    ----------
+    position : origin of frame 0 in the body frame, m.
+    rpy : roll, pitch, yaw of frame 0 relative to the body axes (R = Rz Ry Rx), rad.
+    """
+
+    position: Vector3 = (0.0, 0.0, 0.0)
+    rpy: Vector3 = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        _as_vectors(self)
+        _check_vector("mount", "position", self.position)
+        _check_vector("mount", "rpy", self.rpy)
