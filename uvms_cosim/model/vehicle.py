@@ -156,6 +156,7 @@ def initial_state(
     quat = np.asarray(quaternion, dtype=float)
     norm = np.linalg.norm(quat)
     if not norm > 0.0:
-        raise ValueError(f"vehicle quaternion must be non-zero, got {tuple(quat)}")
+        given = tuple(float(c) for c in quat)
+        raise ValueError(f"vehicle quaternion must be non-zero, got {given}")
     return np.concatenate([np.asarray(position, dtype=float), quat / norm,
                            np.asarray(nu, dtype=float)])
