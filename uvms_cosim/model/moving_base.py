@@ -306,16 +306,20 @@ class MovingBaseArm:
         return tau, base_wrench
 
     def system_mass_matrix(self, q: FloatArray) -> FloatArray:
-        """The (9, 9) inertia of (A0, ddq) in (F0, tau), rigid plus added mass."""
+        """The (9, 9) inertia of (A0, ddq) in (F0, tau), rigid plus added mass.
+
+        The sum over the links of J_k^T I_k J_k, with J_k the map from (A0, ddq) to
+        link k's acceleration in its own axes (the velocity terms aside).
+        """
         out = np.zeros((9, 9))
-        zeros = np.zeros(3)
-        for j in range(9):
-            unit = np.zeros(9)
-            unit[j] = 1.0
-            tau, wrench = self.inverse_dynamics(q, zeros, unit[6:], None, unit[:6])
-            out[:6, j] = wrench
-            out[6:, j] = tau
-        return out
+        jac = np.zeros((6, 9))
+        jac[:, :6] = np.eye(6)
+        for k in range(3):
+            r_fix, t_fix = self._placements[k]
+            jac = motion_transform(r_fix @ _rz(float(q[k])), t_fix) @ jac
+            jac[5, 6 + k] = 1.0  # joint k turns about its own z
+            out += jac.T @ self._total[k] @ jac
+        return 0.5 * (out + out.T)
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         """The joint-space inertia H(q) on a fixed base, rigid plus added mass, (3, 3)."""
