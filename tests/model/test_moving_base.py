@@ -506,4 +506,4 @@ def test_heavy_vehicle_is_the_fixed_base_arm():
         dq = dq + h / 6.0 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
         worst = max(worst, np.abs(x[13:16] - q).max())
     assert np.abs(q - [0.0, 1.0, 0.0]).max() > 0.5  # the arm swung
-    assert worst < 1e-6
+    assert worst < 1e-7  # 2.8e-8 measured; it scales as 1 / (vehicle mass)
