@@ -241,6 +241,34 @@ def test_at_rest_and_upright_it_is_the_fixed_base_arm(hydrodynamics):
     np.testing.assert_allclose(held, fixed.gravity(q), atol=1e-12)
 
 
+def test_apparent_inertia_and_bias_predict_the_interaction():
+    """-(Lambda A0 + b) is the wrench of the arm driven by any base motion: the inverse
+    dynamics at the joint accelerations it implies give it, and the torques back."""
+    p = ArmParameters()
+    arm = MovingBaseArm(p)
+    rng = np.random.default_rng(RNG_SEED + 7)
+    for _ in range(50):
+        down = rng.normal(size=3)
+        base = BaseMotion(rng.normal(size=6), p.gravity * down / np.linalg.norm(down),
+                          rng.normal(size=3) * 0.5)
+        q, dq = rng.uniform(-math.pi, math.pi, 3), rng.uniform(-2.0, 2.0, 3)
+        tau, acc0 = rng.normal(size=3) * 20.0, rng.normal(size=6)
+        lam, bias = arm.apparent_inertia(q, dq, tau, base)
+        ddq = arm.forward_dynamics(q, dq, tau, base, acc0)
+        np.testing.assert_allclose(arm.mount_dynamics(q, dq, tau, base).joint_acceleration(acc0),
+                                   ddq, rtol=1e-12, atol=1e-12)
+        torques, wrench = arm.inverse_dynamics(q, dq, ddq, base, acc0)
+        np.testing.assert_allclose(torques, tau, rtol=1e-12, atol=1e-11)
+        np.testing.assert_allclose(wrench, lam @ acc0 + bias, rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(arm.interaction_wrench(q, dq, ddq, base, acc0), -wrench)
+        # Lambda is an inertia: symmetric, positive semi-definite, and lighter than the
+        # arm with its joints locked (H_aa).
+        assert np.array_equal(lam, lam.T)
+        locked = arm.system_mass_matrix(q)[:6, :6]
+        assert np.linalg.eigvalsh(lam).min() > -1e-12
+        assert np.linalg.eigvalsh(locked - lam).min() > -1e-12
+
+
 # ---------------------------------------------------------------------- against the tree
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_dry_coupled_system_matches_pinocchio(case):
