@@ -32,6 +32,7 @@ import numpy as np
 from .parameters import ArmParameters, MountParameters
 from .spatial import (
     FloatArray,
+    cross,
     force_cross,
     motion_cross,
     motion_transform,
@@ -69,8 +70,8 @@ def speed_moments(a: FloatArray, b: FloatArray, length: float, nodes) -> tuple:
             j1 += sp * s
             j2 += sp * s * s
         return j0, j1, j2
-    cross = np.cross(a, b)
-    h2 = float(cross @ cross) / (big_b * big_b)
+    normal = cross(a, b)
+    h2 = float(normal @ normal) / (big_b * big_b)
 
     def antiderivatives(u: float):
         root = math.sqrt(u * u + h2)
@@ -240,10 +241,10 @@ class MovingBaseArm:
         e = self._axes[k]
         v, w = twist_r[:3], twist_r[3:]
         a = v - (v @ e) * e  # normal part of the origin's velocity
-        b = np.cross(w, e)  # the normal velocity grows by b per metre along the link
+        b = cross(w, e)  # the normal velocity grows by b per metre along the link
         j0, j1, j2 = speed_moments(a, b, self.lengths[k], self._nodes[k])
         force = kd * (a * j0 + b * j1)
-        moment = kd * np.cross(e, a * j1 + b * j2)
+        moment = kd * cross(e, a * j1 + b * j2)
         return np.concatenate([force, moment])
 
     # ------------------------------------------------------------------ dynamics
@@ -286,10 +287,10 @@ class MovingBaseArm:
             current = rot0.T @ np.asarray(base.current, dtype=float)
             twist_r = twist - np.concatenate([current, np.zeros(3)])
             # The current is constant in the world: in link axes it turns with -w.
-            acc_r = acc + np.concatenate([np.cross(twist[3:], current), np.zeros(3)])
+            acc_r = acc + np.concatenate([cross(twist[3:], current), np.zeros(3)])
             rigid, added = self._rigid[k], self._added[k]
             weight = self._wet[k] * (rot0.T @ np.asarray(base.gravity, dtype=float))
-            external = np.concatenate([weight, np.cross(self._com[k], weight)])
+            external = np.concatenate([weight, cross(self._com[k], weight)])
             forces.append(
                 rigid @ acc + force_cross(twist, rigid @ twist)
                 + added @ acc_r + force_cross(twist_r, added @ twist_r)

@@ -16,6 +16,13 @@ import numpy as np
 FloatArray = np.ndarray
 
 
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """a x b of two 3-vectors, (3,) (np.cross costs ten times more on one pair)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def skew(a: FloatArray) -> FloatArray:
     """S(a), with S(a) b = a x b, (3, 3)."""
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
@@ -88,7 +95,7 @@ def motion_cross(twist: FloatArray, motion: FloatArray) -> FloatArray:
     """twist x motion (the derivative of a motion vector carried by the frame), (6,)."""
     v, w = twist[:3], twist[3:]
     mv, mw = motion[:3], motion[3:]
-    return np.concatenate([np.cross(w, mv) + np.cross(v, mw), np.cross(w, mw)])
+    return np.concatenate([cross(w, mv) + cross(v, mw), cross(w, mw)])
 
 
 def force_cross(twist: FloatArray, wrench: FloatArray) -> FloatArray:
@@ -99,7 +106,7 @@ def force_cross(twist: FloatArray, wrench: FloatArray) -> FloatArray:
     """
     v, w = twist[:3], twist[3:]
     f, n = wrench[:3], wrench[3:]
-    return np.concatenate([np.cross(w, f), np.cross(v, f) + np.cross(w, n)])
+    return np.concatenate([cross(w, f), cross(v, f) + cross(w, n)])
 
 
 def motion_transform(rot: FloatArray, origin: FloatArray) -> FloatArray:

@@ -20,6 +20,7 @@ import numpy as np
 from .parameters import VehicleParameters
 from .spatial import (
     FloatArray,
+    cross,
     force_cross,
     quaternion_rate,
     quaternion_to_rotation,
@@ -69,7 +70,7 @@ class VehicleModel:
         p = self.params
         f_g = rt @ np.array([0.0, 0.0, -p.weight])
         f_b = rt @ np.array([0.0, 0.0, p.buoyancy])
-        return -np.concatenate([f_g + f_b, np.cross(self._r_g, f_g) + np.cross(self._r_b, f_b)])
+        return -np.concatenate([f_g + f_b, cross(self._r_g, f_g) + cross(self._r_b, f_b)])
 
     def acceleration(
         self,
@@ -91,7 +92,7 @@ class VehicleModel:
         nu_r = nu.copy()
         nu_r[:3] -= c_b
         # The current is constant in the world, so in body axes it turns with -w.
-        nu_c_dot = np.concatenate([-np.cross(nu[3:], c_b), np.zeros(3)])
+        nu_c_dot = np.concatenate([-cross(nu[3:], c_b), np.zeros(3)])
         rhs = (
             np.asarray(tau, dtype=float)
             - force_cross(nu, self.rigid_mass @ nu)
