@@ -261,6 +261,9 @@ def test_apparent_inertia_and_bias_predict_the_interaction():
         np.testing.assert_allclose(torques, tau, rtol=1e-12, atol=1e-11)
         np.testing.assert_allclose(wrench, lam @ acc0 + bias, rtol=1e-12, atol=1e-10)
         np.testing.assert_allclose(arm.interaction_wrench(q, dq, ddq, base, acc0), -wrench)
+        # Joint 1 turns about z0 at frame 0's origin: the moment of the base on the arm
+        # about z0 is the joint-1 torque, so the vehicle feels the motor's reaction.
+        assert wrench[5] == pytest.approx(tau[0], rel=1e-12, abs=1e-12)
         # Lambda is an inertia: symmetric, positive semi-definite, and lighter than the
         # arm with its joints locked (H_aa).
         assert np.array_equal(lam, lam.T)
