@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .antiwindup import SaturationAwareNNController
 from .controllers import Controller, NNController
 from .plant import UvmsPlant
 from .trajectory import SinusoidalTrajectory
@@ -28,9 +29,10 @@ PLANT_OUTPUTS = [n for v in ("q", "dq", "i", "ee", "w") for n in _vector_names(v
 TRAJECTORY_OUTPUTS = [n for v in ("q_d", "dq_d", "ddq_d", "ee_d") for n in _vector_names(v)]
 NN_OUTPUTS = [
     *_vector_names("u_e"), *_vector_names("xi"), *_vector_names("eta"),
-    "V1", "W1_norm", "W2_norm",
+    "V1", "W1_norm", "W2_norm", *_vector_names("du"), *_vector_names("chi"),
 ]
 PD_OUTPUTS = _vector_names("u_e")
+_ZERO6 = (0.0,) * 6
 
 
 @dataclass
@@ -80,6 +82,7 @@ def simulate(
     plant.reset(start)
     controller.reset()
     is_nn = isinstance(controller, NNController)
+    is_aw = isinstance(controller, SaturationAwareNNController)
     rows = []
     append = rows.append
     for k in range(n + 1):
@@ -89,8 +92,9 @@ def simulate(
         q_d, dq_d, ddq_d = trajectory.evaluate(t)
         u = controller.output(q, dq, i, q_d, dq_d, ddq_d)
         if is_nn:
+            aux = (*controller.du, *controller.chi) if is_aw else _ZERO6
             extra = (*controller.xi, *controller.eta, controller.V1_value,
-                     controller.W1_norm, controller.W2_norm)
+                     controller.W1_norm, controller.W2_norm, *aux)
         else:
             extra = ()
         append((t, *x, *plant.end_effector(), *plant.external_torque(),

@@ -237,6 +237,8 @@ class NNParameters:
     hidden : sigmoid neurons per network.
     seed : seed of the fixed input weights, drawn from U[-1, 1].
     u_max : supply limit |u_e| <= u_max, V; 0 disables it.
+    antiwindup : the saturation-aware variant (``model/antiwindup.py``); False is the
+        paper's controller, whose command is only clipped to the limit.
     arm, motor : the controller's nominal model.
     """
 
@@ -248,6 +250,7 @@ class NNParameters:
     hidden: int = 20
     seed: int = 7
     u_max: float = 0.0
+    antiwindup: bool = False
     arm: ArmParameters = field(default_factory=ArmParameters)
     motor: MotorParameters = field(default_factory=MotorParameters)
 
@@ -262,6 +265,9 @@ class NNParameters:
             raise ValueError(f"{owner}.seed must be an integer >= 0, got {self.seed}")
         object.__setattr__(self, "seed", int(self.seed))
         _check_u_max(owner, self.u_max)
+        if self.antiwindup not in (True, False):
+            raise ValueError(f"{owner}.antiwindup must be true or false, got {self.antiwindup!r}")
+        object.__setattr__(self, "antiwindup", bool(self.antiwindup))
         _check_positive("nn.model", "Km", self.motor.Km)
 
 
