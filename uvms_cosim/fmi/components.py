@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from ..model.antiwindup import SaturationAwareNNController
 from ..model.controllers import NNController, PDController
 from ..model.parameters import (
     ArmParameters,
@@ -90,7 +91,7 @@ def nn_parameters(values: Mapping[str, Value]) -> NNParameters:
         alpha=float(values["alpha"]), alpha1=float(values["alpha1"]),
         alpha2=float(values["alpha2"]), k1=float(values["k1"]), k2=float(values["k2"]),
         hidden=int(values["hidden"]), seed=int(values["seed"]), u_max=float(values["u_max"]),
-        arm=arm, motor=motor,
+        antiwindup=bool(values["antiwindup"]), arm=arm, motor=motor,
     )
 
 
@@ -116,7 +117,10 @@ def build(component: str, overrides: Mapping[str, Value] | None = None):
     if component == "JointTrajectory":
         return SinusoidalTrajectory(trajectory_parameters(values))
     if component == "NNController":
-        return NNController(nn_parameters(values))
+        params = nn_parameters(values)
+        if params.antiwindup:
+            return SaturationAwareNNController(params)
+        return NNController(params)
     if component == "PDController":
         return PDController(pd_parameters(values))
     raise KeyError(f"unknown component '{component}'")

@@ -194,6 +194,9 @@ def _nn_controller() -> Component:
         *_real("V1", "output", "", "Lyapunov function V1 of eq. 9 (mixed units)"),
         *_real("W1_norm", "output", "", "Frobenius norm of W1e"),
         *_real("W2_norm", "output", "", "Frobenius norm of W2e"),
+        *_vector("du", "output", "V", "Saturation deficit sat(v) - v (0 unless antiwindup)"),
+        *_vector("chi", "output", "rad/s",
+                 "Compensating state of the saturation-aware variant (0 unless antiwindup)"),
         *_real("alpha", "parameter", "1/s", "Error filter gain alpha", n.alpha),
         *_real("alpha1", "parameter", "1/s", "Robust gain alpha1 of u1", n.alpha1),
         *_real("alpha2", "parameter", "1/s", "Robust gain alpha2 of u2", n.alpha2),
@@ -202,6 +205,9 @@ def _nn_controller() -> Component:
         Variable("hidden", "Integer", "parameter", "", "Sigmoid neurons per network", n.hidden),
         Variable("seed", "Integer", "parameter", "", "Seed of the fixed input weights", n.seed),
         *_real("u_max", "parameter", "V", "Supply limit |u_e| <= u_max (0: no limit)", n.u_max),
+        Variable("antiwindup", "Boolean", "parameter", "",
+                 "Saturation-aware variant: achievable current command under u_max",
+                 n.antiwindup),
         *_arm_motor_parameters("model.", n.arm, n.motor, "Nominal"),
     ]
     return Component(

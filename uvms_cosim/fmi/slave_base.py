@@ -39,6 +39,7 @@ from pythonfmu import (
 from pythonfmu.enums import Fmi2Status
 
 from .. import __version__
+from ..model.antiwindup import SaturationAwareNNController
 from .components import build
 from .declarations import COMPONENTS, Component
 
@@ -433,12 +434,15 @@ class NNControllerSlave(ControllerSlave):
     OUTPUTS = (
         *(f"{s}[{k}]" for s in ("u_e", "xi", "eta") for k in (1, 2, 3)),
         "V1", "W1_norm", "W2_norm",
+        *(f"{s}[{k}]" for s in ("du", "chi") for k in (1, 2, 3)),
     )
     SIGNALS = ("q", "dq", "i", "q_d", "dq_d", "ddq_d")
 
     def _compute_outputs(self, nn) -> list[float]:
         u = nn.output(*self._read_signals(self._values))
-        return [*u, *nn.xi, *nn.eta, nn.V1_value, nn.W1_norm, nn.W2_norm]
+        du, chi = (nn.du, nn.chi) if isinstance(nn, SaturationAwareNNController) else (
+            _ZERO3, _ZERO3)
+        return [*u, *nn.xi, *nn.eta, nn.V1_value, nn.W1_norm, nn.W2_norm, *du, *chi]
 
 
 class PDControllerSlave(ControllerSlave):
