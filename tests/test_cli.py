@@ -131,7 +131,7 @@ def test_in_process_needs_the_standard_wiring(tmp_path):
 
 # --------------------------------------------------------------------------- runs
 @pytest.mark.fmi
-@pytest.mark.parametrize("name", ["paper-nn", "paper-pd"])
+@pytest.mark.parametrize("name", ["paper-nn", "paper-pd", "paper-nn-aw-saturated"])
 def test_in_process_agrees_with_the_fmus(tmp_path, fmu_dir, name):
     scenario = short(tmp_path, name)
     out = tmp_path / "out"
@@ -155,13 +155,14 @@ def test_in_process_agrees_with_the_fmus(tmp_path, fmu_dir, name):
     assert len(metrics["rms_e"]) == 3 and metrics["pulse_peak_e"] is None  # stops at 0.2 s
     figures = {p.name for p in out.glob("*.png")}
     assert {"joints.png", "ee_axes.png", "ee_3d.png", "voltages.png"} <= figures
-    assert ("nn.png" in figures) == (name == "paper-nn")
+    assert ("nn.png" in figures) == name.startswith("paper-nn")
     assert "| rms_e | rad |" in done.stdout
     units = json.loads((out / "results.units.json").read_text(encoding="utf-8"))
     assert list(units) == header
     assert (units["time"], units["plant.q[1]"], units["ctrl.u_e[3]"], units["plant.w[2]"]) \
         == ("s", "rad", "V", "N.m")
-    assert metrics["controller"] == ("NNController" if name == "paper-nn" else "PDController")
+    assert metrics["controller"] == ("NNController" if name.startswith("paper-nn") else
+                                     "PDController")
 
 
 @pytest.mark.fmi

@@ -66,7 +66,8 @@ def _error(tmp_path: Path, text: str, overrides=()) -> str:
 
 # --------------------------------------------------------------------------- good files
 @pytest.mark.parametrize("name", ["paper-nn", "paper-pd", "paper-nn-saturated",
-                                  "paper-pd-saturated", "mismatch-nn"])
+                                  "paper-pd-saturated", "paper-nn-aw-saturated",
+                                  "paper-nn-aw-saturated-300v", "mismatch-nn"])
 def test_shipped_scenarios_resolve(name):
     system = _resolve(SCENARIOS / f"{name}.toml")
     exp = system.experiment
@@ -82,6 +83,9 @@ def test_shipped_scenarios_resolve(name):
 def test_saturated_and_mismatch_values():
     assert _resolve(SCENARIOS / "paper-nn-saturated.toml").values["ctrl"] == {"u_max": 400.0}
     assert _resolve(SCENARIOS / "paper-pd-saturated.toml").values["ctrl"] == {"u_max": 400.0}
+    for name, volts in (("paper-nn-aw-saturated", 400.0), ("paper-nn-aw-saturated-300v", 300.0)):
+        values = _resolve(SCENARIOS / f"{name}.toml").values["ctrl"]
+        assert values == {"u_max": volts, "antiwindup": True}
     mismatch = _resolve(SCENARIOS / "mismatch-nn.toml")
     assert mismatch.values["plant"] == {"m[3]": 3.0}
     assert mismatch.values["ctrl"] == {"model.m[3]": 2.0}
