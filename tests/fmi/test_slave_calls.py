@@ -87,3 +87,35 @@ def test_values_set_as_integers_are_stored_as_floats():
     u = _vrs(slave, _vector("u_e"))
     slave.set_real(u, [1, 2, 3])
     assert [type(v) for v in slave.get_real(u)] == [float, float, float]
+
+
+def test_nn_slave_with_antiwindup_outputs_du_and_chi_and_restores_them():
+    slave = NNControllerSlave(instance_name="aw")
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.set_real(_vrs(slave, ["u_max"]), [400.0])
+    slave.set_boolean(_vrs(slave, ["antiwindup"]), [True])
+    slave.exit_initialization_mode()
+    reference = build("NNController", {"u_max": 400.0, "antiwindup": True})
+    reference.reset()
+    aux = _vrs(slave, [*_vector("du"), *_vector("chi")])
+    # Joint 2 left behind with no current: the command exceeds 400 V on joints 2 and 3.
+    signals = [[0.0, 0.9, 0.1], [0.0, -1.0, 0.5], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0],
+               [1.0, 0.0, 1.0], [0.0, -1.0, 0.0]]
+    for name, values in zip(SIGNALS, signals):
+        slave.set_real(_vrs(slave, _vector(name)), values)
+    rows = []
+    for k in range(6):
+        expected = [*reference.output(*signals), *reference.du, *reference.chi]
+        got = slave.get_real(_vrs(slave, _vector("u_e")) + aux)
+        assert got == expected  # bit for bit
+        rows.append(got)
+        if k == 2:
+            saved = slave._get_fmu_state()
+        slave.do_step(k * 1e-3, 1e-3)
+        reference.step(1e-3)
+    assert any(rows[0][3:6]) and any(rows[-1][6:9])
+    slave._set_fmu_state(saved)  # at t = 2 ms, before its step
+    for k in range(2, 5):
+        slave.do_step(k * 1e-3, 1e-3)
+        assert slave.get_real(_vrs(slave, _vector("u_e")) + aux) == rows[k + 1]
