@@ -258,8 +258,8 @@ def paper_wiring(fmus: dict[str, Path]) -> tuple[str, list[str]]:
 
 
 @needs_namespace
-def test_four_standalone_fmus_in_one_c_process_without_python(standalone, normal, loop_host,
-                                                              tmp_path):
+def test_four_standalone_fmus_in_one_c_process_without_python(standalone, normal, fmus,
+                                                              loop_host, tmp_path):
     """The paper NN loop (with a PD controller beside it) for 1 s in a C master, all four
     standalone FMUs in one process: the normal build's results bit for bit, and the
     Python master's plant and controller signals to 1e-12."""
@@ -283,8 +283,8 @@ def test_four_standalone_fmus_in_one_c_process_without_python(standalone, normal
     out = tmp_path / "master"
     done = subprocess.run([sys.executable, "-m", "uvms_cosim", "run",
                            str(REPO / "scenarios" / "paper-nn.toml"), "--no-figures",
-                           "--quiet", "--fmu-dir", str(next(iter(normal.values())).parent
-                                                       / "fmus"), "--out", str(out)],
+                           "--quiet", "--fmu-dir", str(next(iter(fmus.values())).parent),
+                           "--out", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     header = (out / "results.csv").read_text().splitlines()[0].split(",")

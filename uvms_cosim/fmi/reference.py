@@ -109,7 +109,10 @@ def reference_result(name: str) -> tuple[list[str], np.ndarray]:
                 for s in ("q", "dq", "i", "q_d", "dq_d", "ddq_d")]
         out = list(core.output(*args))
         if name == "NNController":
-            out += [*core.xi, *core.eta, core.V1_value, core.W1_norm, core.W2_norm]
+            # du and chi: outputs of the saturation-aware variant, zero for the paper's.
+            zero = (0.0, 0.0, 0.0)
+            out += [*core.xi, *core.eta, core.V1_value, core.W1_norm, core.W2_norm,
+                    *getattr(core, "du", zero), *getattr(core, "chi", zero)]
         return out
 
     def inputs(t: float) -> dict[str, float]:
