@@ -434,3 +434,11 @@ def test_python_host_of_another_version_runs_standalone_fmus(standalone, tmp_pat
         f"a link-map namespace of its own (the host runs Python {version})",
         *[f"[0] fmi2Instantiate: instance 'py' runs on the Python {ours} another FMU "
           f"started in a link-map namespace of its own (the host runs Python {version})"] * 2]
+
+
+def test_validate_passes_on_the_standalone_fmus(standalone):
+    fmu_dir = next(iter(standalone.values())).parent / "fmus"
+    done = subprocess.run([sys.executable, "-m", "uvms_cosim", "validate", "--fmu-dir",
+                           str(fmu_dir)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "4 FMU(s): 71 checks passed, 0 failed" in done.stdout
