@@ -21,24 +21,12 @@
 #include <unistd.h>
 
 #include "fmi2_abi.h"
+#include "host_logger.h"
 
 #define MAX_VALUES 256
 
 extern char **environ;
 
-static const char *const STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
-
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
-                   fmi2String category, fmi2String message, ...)
-{
-    (void)env;
-    va_list args;
-    va_start(args, message);
-    fprintf(stderr, "[%s] %s (%s): ", STATUS[status], name, category ? category : "");
-    vfprintf(stderr, message, args);
-    fputc('\n', stderr);
-    va_end(args);
-}
 
 typedef struct {
     char type;

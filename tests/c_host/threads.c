@@ -28,23 +28,11 @@
 #include <time.h>
 
 #include "fmi2_abi.h"
+#include "host_logger.h"
 
 #define MAX_VALUES 64
 #define MAX_INSTANCES 16
 
-static const char *const STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
-
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
-                   fmi2String category, fmi2String message, ...)
-{
-    (void)env;
-    va_list args;
-    va_start(args, message);
-    fprintf(stderr, "[%s] %s (%s): ", STATUS[status], name, category ? category : "");
-    vfprintf(stderr, message, args);
-    fputc('\n', stderr);
-    va_end(args);
-}
 
 #define FUNCTIONS(X) \
     X(fmi2Instantiate) X(fmi2FreeInstance) X(fmi2SetupExperiment) \

@@ -24,12 +24,12 @@
 #include <string.h>
 
 #include "fmi2_abi.h"
+#include "../c_host/host_logger.h"
 
 #define MAX_COLUMNS 128
 #define MAX_NAMES 512
 #define MAX_LINE 65536
 
-static const char *const STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
 
 static void fail(int code, const char *format, ...)
 {
@@ -40,18 +40,6 @@ static void fail(int code, const char *format, ...)
     fputc('\n', stderr);
     va_end(args);
     exit(code);
-}
-
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
-                   fmi2String category, fmi2String message, ...)
-{
-    (void)env;
-    va_list args;
-    va_start(args, message);
-    fprintf(stderr, "[%s] %s (%s): ", STATUS[status], name, category ? category : "");
-    vfprintf(stderr, message, args);
-    fputc('\n', stderr);
-    va_end(args);
 }
 
 /* ----------------------------------------------------------------- value references */
