@@ -976,16 +976,14 @@ def fmu_path(spec: ComponentSpec, fmu_dir: Path) -> Path:
     return spec.path if spec.path is not None else Path(fmu_dir) / f"{spec.builtin}.fmu"
 
 
-def load_models(scenario: Scenario, fmu_dir: str | Path,
-                build=None) -> dict[str, ModelInfo]:
+def load_models(scenario: Scenario, fmu_dir: str | Path) -> dict[str, ModelInfo]:
     """Read the model description of every component's FMU.
 
     Parameters
     ----------
     scenario : from :func:`load_scenario`.
-    fmu_dir : folder of the built-in FMUs (``<Name>.fmu``).
-    build : ``build(names, fmu_dir)`` called once with the built-in names whose FMU
-        file is missing; None makes a missing built-in FMU an error.
+    fmu_dir : folder of the built-in FMUs (``<Name>.fmu``); a missing built-in FMU is
+        an error (:func:`uvms_cosim.cosim.service.ready_fmus` builds them).
 
     Raises
     ------
@@ -996,11 +994,8 @@ def load_models(scenario: Scenario, fmu_dir: str | Path,
     missing = sorted({s.builtin for s in scenario.components.values()
                       if s.builtin is not None and not fmu_path(s, fmu_dir).is_file()})
     if missing:
-        if build is None:
-            raise ScenarioError(scenario.file, None, "the built-in FMUs "
-                                + ", ".join(missing) + f" are not built in {fmu_dir}; run "
-                                "'uvms-cosim build'")
-        build(missing, fmu_dir)
+        raise ScenarioError(scenario.file, None, "the built-in FMUs " + ", ".join(missing)
+                            + f" are not built in {fmu_dir}; run 'uvms-cosim build'")
     cache: dict[Path, ModelInfo] = {}
     models = {}
     for inst, spec in scenario.components.items():

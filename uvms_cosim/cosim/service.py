@@ -45,9 +45,8 @@ def ready_fmus(names: Iterable[str], fmu_dir: Path, rebuild: bool = True) -> Non
     FmuDirError
         For an unusable ``fmu_dir``, or a stale FMU with ``rebuild=False``.
     """
-    # Imported here: sweep workers import this module but never build, and a worker
-    # may resolve uvms_cosim.fmi to the package copy inside an FMU, which has no
-    # build code.
+    # Imported here: the build machinery (pythonfmu's builder, the readme and reference
+    # generators) is needed only where FMUs are built, not by sweep workers or in process.
     from ..fmi.stale import check_fmu_dir, ensure_fmus
 
     check_fmu_dir(fmu_dir, must_exist=Path(fmu_dir) != DEFAULT_FMU_DIR)

@@ -37,7 +37,7 @@ element as an extra child.
 from __future__ import annotations
 
 import zipfile
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -421,7 +421,6 @@ def write_osp(system: System, out: str | Path) -> Path:
 
 def load_system(scenario_file: str | Path, overrides: Sequence[str] = (),
                 fmu_dir: str | Path = DEFAULT_FMU_DIR,
-                build: Callable[[Sequence[str], Path], None] | None = None,
                 stop: float | None = None, step: float | None = None) -> System:
     """Read and check a scenario against its FMU files, as ``uvms-cosim run`` does.
 
@@ -432,21 +431,20 @@ def load_system(scenario_file: str | Path, overrides: Sequence[str] = (),
     scenario_file : the scenario (.toml).
     overrides : ``INSTANCE.VAR=VALUE`` texts, as ``--set``.
     fmu_dir : folder of the built-in FMUs.
-    build : ``build(names, fmu_dir)`` for missing built-in FMUs; None makes them an error.
 
     Raises
     ------
     ScenarioError
-        For any problem with the scenario, its FMUs or an override.
+        For any problem with the scenario, its FMUs (a missing built-in FMU included)
+        or an override.
     """
     scenario = with_experiment(load_scenario(scenario_file), stop, step)
-    models: dict[str, ModelInfo] = load_models(scenario, fmu_dir, build)
+    models: dict[str, ModelInfo] = load_models(scenario, fmu_dir)
     return resolve(scenario, models, overrides)
 
 
 def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
            overrides: Iterable[str] = (), fmu_dir: str | Path = DEFAULT_FMU_DIR,
-           build: Callable[[Sequence[str], Path], None] | None = None,
            stop: float | None = None, step: float | None = None) -> Path:
     """Export a scenario as an SSP archive (or, with ``osp``, an OSP system structure).
 
@@ -459,7 +457,6 @@ def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
     osp : write OspSystemStructure.xml instead of SystemStructure.ssd.
     overrides : ``INSTANCE.VAR=VALUE`` texts, as ``--set``.
     fmu_dir : folder of the built-in FMUs.
-    build : ``build(names, fmu_dir)`` for missing built-in FMUs; None makes them an error.
 
     Returns
     -------
@@ -470,7 +467,7 @@ def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
     ScenarioError
         For any problem with the scenario, its FMUs or an override.
     """
-    system = load_system(scenario_file, list(overrides), fmu_dir, build, stop, step)
+    system = load_system(scenario_file, list(overrides), fmu_dir, stop, step)
     return write_osp(system, out) if osp else write_ssp(system, out)
 
 

@@ -830,11 +830,11 @@ def summary_line(reports: Sequence[FmuReport]) -> str:
             f"problem(s) in {bad} FMU(s)")
 
 
-def resolve_fmus(items: Sequence[str], fmu_dir: Path,
-                 build_missing: Callable[[list[str], Path], None] | None = None) -> list[Path]:
+def resolve_fmus(items: Sequence[str], fmu_dir: Path) -> list[Path]:
     """FMU paths from built-in names and .fmu paths (default: every built-in FMU).
 
-    Built-in FMUs missing from ``fmu_dir`` are built with ``build_missing(names, dir)``.
+    The built-in FMUs must be in ``fmu_dir`` (:func:`uvms_cosim.cosim.service.ready_fmus`
+    builds them).
 
     Raises
     ------
@@ -857,9 +857,7 @@ def resolve_fmus(items: Sequence[str], fmu_dir: Path,
                                         f"({', '.join(COMPONENTS)})")
         paths.append(path)
     if missing:
-        if build_missing is None:
-            raise FileNotFoundError(f"{', '.join(missing)} not built in {fmu_dir}")
-        build_missing(missing, Path(fmu_dir))
+        raise FileNotFoundError(f"{', '.join(missing)} not built in {fmu_dir}")
     return paths
 
 
