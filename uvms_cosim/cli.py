@@ -36,7 +36,7 @@ from .cosim.scenario import ALGORITHMS, ScenarioError, load_scenario
 from .cosim.service import (
     DEFAULT_FMU_DIR,
     Prepared,
-    builtin_fmus,
+    builtin_names,
     execute,
     prepare,
     ready_fmus,
@@ -488,7 +488,7 @@ def export_ssp_command(scenario: str, out: Path, osp: bool, overrides: Sequence[
         raise CommandError(f"--out {out}: expected a file name ending in .ssp")
     kind = "folder" if osp and out.suffix != ".zip" else "file"
     check_target(out, kind=kind, force=force)
-    ready_fmus(builtin_fmus(load_scenario(scenario)), fmu_dir, rebuild)
+    ready_fmus(builtin_names(load_scenario(scenario)), fmu_dir, rebuild)
     try:
         with Staging(out, command, kind=kind, force=force) as staging:
             export(scenario, staging.path, osp=osp, overrides=overrides, fmu_dir=fmu_dir,
@@ -542,13 +542,13 @@ def sweep_command(args: argparse.Namespace, command: Sequence[str] = ("uvms-cosi
         STORE_NAME,
         SweepError,
         SweepInterruptedError,
-        builtin_names,
         case_listing,
         expand_cases,
         load_sweep,
         run_sweep,
         tls_security,
     )
+    from .studies.sweep import builtin_names as sweep_fmu_names
     from .studies.sweep_store import StoreError
 
     if args.workers is not None and args.workers < 1:
@@ -577,7 +577,7 @@ def sweep_command(args: argparse.Namespace, command: Sequence[str] = ("uvms-cosi
         if not resume:
             check_target(out, force=args.force)
         # Stale FMUs are rebuilt (or refused) before anything is written.
-        ready_fmus(builtin_names(spec), args.fmu_dir, not args.no_rebuild)
+        ready_fmus(sweep_fmu_names(spec), args.fmu_dir, not args.no_rebuild)
         ours = claim_folder(out, command, force=args.force, keep=resume)
         outcome = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                             security=security, resume=args.resume,

@@ -53,7 +53,7 @@ def ready_fmus(names: Iterable[str], fmu_dir: Path, rebuild: bool = True) -> Non
     ensure_fmus(names, fmu_dir, rebuild=rebuild)
 
 
-def builtin_fmus(scenario: Scenario) -> list[str]:
+def builtin_names(scenario: Scenario) -> list[str]:
     """The built-in FMU names a scenario's components use, sorted."""
     return sorted({s.builtin for s in scenario.components.values() if s.builtin is not None})
 
@@ -84,7 +84,7 @@ def prepare(scenario_file: str | Path, overrides: Sequence[str] = (), in_process
         models = builtin_models(scenario)
     else:
         if build:
-            ready_fmus(builtin_fmus(scenario), fmu_dir, rebuild)
+            ready_fmus(builtin_names(scenario), fmu_dir, rebuild)
         models = load_models(scenario, fmu_dir)
     system = resolve(scenario, models, overrides, strict)
     try:

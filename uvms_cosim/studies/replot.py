@@ -41,15 +41,14 @@ def read_results(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     try:
         with open(path, encoding="utf-8", newline="") as f:
             header = next(csv.reader(f), None)
-            if not header or header[0].strip() != "time":
-                raise ReplotError(f"{path}: expected a CSV whose first column is 'time'")
-            table = np.loadtxt(f, delimiter=",", ndmin=2)
+            table = np.loadtxt(f, delimiter=",", ndmin=2) if header and \
+                header[0].strip() == "time" else None
     except FileNotFoundError:
         raise ReplotError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        if isinstance(exc, ReplotError):
-            raise
         raise ReplotError(f"{path}: cannot read it as a results CSV: {exc}") from None
+    if table is None:
+        raise ReplotError(f"{path}: expected a CSV whose first column is 'time'")
     if table.size == 0:
         raise ReplotError(f"{path}: no rows")
     if table.shape[1] != len(header):

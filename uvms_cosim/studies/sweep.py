@@ -62,7 +62,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..cosim.scenario import (
-    ComponentSpec,
     ModelInfo,
     Scenario,
     ScenarioError,
@@ -903,11 +902,10 @@ class SweepOutcome:
 
 def builtin_names(spec: SweepSpec) -> list[str]:
     """The built-in FMU names the sweep's scenarios use, sorted."""
-    names: set[str] = set()
-    for entry in spec.scenarios:
-        names |= {s.builtin for s in load_scenario(entry.path).components.values()
-                  if isinstance(s, ComponentSpec) and s.builtin}
-    return sorted(names)
+    from ..cosim.service import builtin_names as scenario_builtins
+
+    return sorted({n for entry in spec.scenarios
+                   for n in scenario_builtins(load_scenario(entry.path))})
 
 
 def builtin_fmus(spec: SweepSpec, fmu_dir: str | Path, rebuild: bool = True
