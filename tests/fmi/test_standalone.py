@@ -119,6 +119,16 @@ def run_without_python(command: list[str], extra_env: dict[str, str] | None = No
                           text=True, timeout=300)
 
 
+def packed_copy(fmu: Path, target: Path) -> Path:
+    """A copy of the unzipped FMU `fmu` as a host unzips it: its runtime still packed
+    (earlier tests may have run the fixture's FMUs, which unpacks it)."""
+    import shutil
+
+    shutil.copytree(fmu, target, ignore=lambda folder, names: [
+        n for n in names if Path(folder).name == "resources" and n == runtime.RUNTIME_DIR])
+    return target
+
+
 @needs_namespace
 @pytest.mark.parametrize("name", list(COMPONENTS))
 def test_standalone_fmu_runs_without_python_like_the_normal_build(standalone, normal, c_host,
@@ -135,43 +145,95 @@ def test_standalone_fmu_runs_without_python_like_the_normal_build(standalone, no
 
 
 @needs_namespace
-def test_standalone_log_says_it_runs_its_own_runtime(standalone, c_host):
-    fmu = standalone["PDController"]
-    done = run_without_python([str(c_host), *host_arguments(fmu, "PDController"), "-l",
-                               "-T", "0.01"])
-    assert done.returncode == 0, done.stderr
+def test_runtime_is_unpacked_once_where_the_fmu_starts_it(standalone, c_host, tmp_path):
+    fmu = packed_copy(standalone["PDController"], tmp_path / "PDController")
     home = fmu / "binaries" / "linux64" / ".." / ".." / "resources" / runtime.RUNTIME_DIR
-    assert (f"fmi2Instantiate: instance 'host' runs on Python "
-            f"{'.'.join(map(str, sys.version_info[:3]))} started from {home}\n") in done.stderr
+    started = (f"fmi2Instantiate: instance 'host' runs on Python "
+               f"{'.'.join(map(str, sys.version_info[:3]))} started from {home}")
+    for run, note in ((1, " (unpacked from its archive now)"), (2, "")):
+        done = run_without_python([str(c_host), *host_arguments(fmu, "PDController"),
+                                   "-l", "-T", "0.01"])
+        assert done.returncode == 0, done.stderr
+        assert f"{started}{note}\n" in done.stderr, run
+        assert sorted(p.name for p in (fmu / "resources").iterdir()
+                      if p.name.startswith(runtime.RUNTIME_DIR + ".")
+                      or p.name in (runtime.RUNTIME_DIR, runtime.PACKED)
+                      ) == [runtime.RUNTIME_DIR, runtime.PACKED]
+
+
+def test_python_host_of_the_same_version_never_unpacks_the_runtime(standalone, tmp_path):
+    fmu = packed_copy(standalone["PDController"], tmp_path / "PDController")
+    done = subprocess.run([sys.executable, "-I", "-c", CTYPES_HOST,
+                           *ctypes_arguments(fmu, "PDController")], capture_output=True,
+                          text=True, timeout=300, env={"PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr
+    version = ".".join(map(str, sys.version_info[:3]))
+    assert (f"[0] fmi2Instantiate: instance 'py' runs on the Python {version} already "
+            "running in this process") in done.stderr.splitlines()
+    assert not (fmu / "resources" / runtime.RUNTIME_DIR).exists()
+
+
+def _damage_crc(archive: Path, member: str) -> None:
+    """Flip the CRC that the central directory of zip `archive` records for `member`."""
+    data = bytearray(archive.read_bytes())
+    entry = data.rfind(member.encode()) - 46  # the last copy of the name is the directory's
+    assert data[entry:entry + 4] == b"PK\x01\x02"
+    data[entry + 16] ^= 0xFF
+    archive.write_bytes(bytes(data))
 
 
 @needs_namespace
 def test_damaged_bundled_runtime_gives_null_and_a_message(standalone, c_host, tmp_path):
-    import shutil
+    fmu = packed_copy(standalone["PDController"], tmp_path / "PDController")
+    resources = fmu / "binaries" / "linux64" / ".." / ".." / "resources"
+    packed = fmu / "resources" / runtime.PACKED
+    intact = packed.read_bytes()
 
-    fmu = tmp_path / "PDController"
-    shutil.copytree(standalone["PDController"], fmu)
+    def instantiate() -> list[str]:
+        done = run_without_python([str(c_host), *host_arguments(fmu, "PDController")])
+        lines = done.stderr.splitlines()
+        assert done.returncode == 1, done.stderr
+        assert lines[-1] == "host: fmi2Instantiate returned NULL"
+        return lines
+
+    prefix = ("[Error] host (logStatusError): fmi2Instantiate: instance 'host': cannot "
+              f"unpack the Python runtime '{resources / runtime.PACKED}': ")
+    packed.write_bytes(intact[:1000])  # truncated: no central directory
+    assert prefix + "it is not a zip archive (no end record)" in instantiate()
+    packed.write_bytes(intact)
+    _damage_crc(packed, runtime.PRELOAD)
+    assert prefix + f"member '{runtime.PRELOAD}' is damaged (CRC mismatch)" in instantiate()
+    # All or nothing: no runtime folder, complete or partial, is left behind.
+    assert [p.name for p in (fmu / "resources").iterdir()
+            if p.name.startswith(runtime.RUNTIME_DIR + ".")
+            or p.name in (runtime.RUNTIME_DIR, runtime.PACKED)] == [runtime.PACKED]
+
+    packed.write_bytes(intact)
+    done = run_without_python([str(c_host), *host_arguments(fmu, "PDController")])
+    assert done.returncode == 0, done.stderr  # unpacked, then damaged below
+    home = resources / runtime.RUNTIME_DIR
     stdlib = fmu / "resources" / runtime.RUNTIME_DIR / runtime.STDLIB_ZIP
     stdlib.write_bytes(stdlib.read_bytes()[:1000])  # truncated: no central directory
-    done = run_without_python([str(c_host), *host_arguments(fmu, "PDController")])
-    lines = done.stderr.splitlines()
-    assert done.returncode == 1, done.stderr
-    assert lines[-1] == "host: fmi2Instantiate returned NULL"
-    home = fmu / "binaries" / "linux64" / ".." / ".." / "resources" / runtime.RUNTIME_DIR
     assert (f"[Error] host (logStatusError): fmi2Instantiate: instance 'host': the Python "
             f"runtime at '{home}' did not start: init_fs_encoding: failed to get the Python "
-            "codec of the filesystem encoding") in lines
+            "codec of the filesystem encoding") in instantiate()
     stdlib.unlink()
-    done = run_without_python([str(c_host), *host_arguments(fmu, "PDController")])
-    assert done.returncode == 1
-    assert (f"fmi2Instantiate: instance 'host': the Python home '{home}' holds no Python "
-            f"{runtime.VERSION} standard library ({home}/{runtime.STDLIB_ZIP} is missing)"
-            in done.stderr)
+    assert any(f"fmi2Instantiate: instance 'host': the Python home '{home}' holds no Python "
+               f"{runtime.VERSION} standard library ({home}/{runtime.STDLIB_ZIP} is missing)"
+               in line for line in instantiate())
 
 
-def test_archive_holds_the_runtime_its_licences_and_only_linux64(standalone):
+def test_archive_holds_the_runtime_its_licences_and_only_linux64(standalone, tmp_path):
     for name, fmu in standalone.items():
-        home = fmu / "resources" / runtime.RUNTIME_DIR
+        with zipfile.ZipFile(fmu.parent / "fmus" / f"{name}.fmu") as z:
+            # Packed, and stored: a host unzipping the FMU does not inflate it.
+            assert z.getinfo(f"resources/{runtime.PACKED}").compress_type == zipfile.ZIP_STORED
+            assert not any(n.startswith(f"resources/{runtime.RUNTIME_DIR}/")
+                           for n in z.namelist())
+        home = tmp_path / name
+        with zipfile.ZipFile(fmu / "resources" / runtime.PACKED) as z:
+            assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_DEFLATED}
+            z.extractall(home)
         assert sorted(p.name for p in (fmu / "binaries").iterdir()) == ["linux64"], name
         with zipfile.ZipFile(home / runtime.STDLIB_ZIP) as z:
             assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_STORED}
@@ -407,12 +469,10 @@ def test_python_host_of_another_version_runs_standalone_fmus(standalone, tmp_pat
     of its own, which the next FMUs find again (a second copy of the same FMU, as a
     host that unzips an FMU per run has, and another FMU), even after the folder of
     the FMU that started it is gone; the outputs are those of the build's Python."""
-    import shutil
 
     runs = {}
     for host in (python, Path(sys.executable)):
-        first = tmp_path / host.name / "PDController"
-        shutil.copytree(standalone["PDController"], first)
+        first = packed_copy(standalone["PDController"], tmp_path / host.name / "PDController")
         fmus = [(first, "PDController"), (standalone["PDController"], "PDController"),
                 (standalone["NNController"], "NNController")]
         arguments = [a for fmu, name in fmus for a in ctypes_arguments(fmu, name)]
@@ -433,8 +493,9 @@ def test_python_host_of_another_version_runs_standalone_fmus(standalone, tmp_pat
             / "resources" / runtime.RUNTIME_DIR)
     origins = [line for line in other.stderr.splitlines() if " runs on " in line]
     assert origins == [
-        f"[0] fmi2Instantiate: instance 'py' runs on Python {ours} started from {home}, in "
-        f"a link-map namespace of its own (the host runs Python {version})",
+        f"[0] fmi2Instantiate: instance 'py' runs on Python {ours} started from {home} "
+        f"(unpacked from its archive now), in a link-map namespace of its own (the host "
+        f"runs Python {version})",
         *[f"[0] fmi2Instantiate: instance 'py' runs on the Python {ours} another FMU "
           f"started in a link-map namespace of its own (the host runs Python {version})"] * 2]
 

@@ -33,7 +33,7 @@ from .declarations import COMPONENTS, Component
 from .documentation import write_documentation
 from .folders import FMUS_DIR
 from .model_description import COSIMULATION_OPTIONS, finalize
-from .runtime import Runtime
+from .runtime import PACKED, Runtime
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 """The uvms_cosim package folder whose modules are copied into the FMUs."""
@@ -150,7 +150,10 @@ def _zip_dir(folder: Path, target: Path) -> None:
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for path in files:
             info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
+            # The packed runtime is deflated inside: stored, a host unzipping the FMU
+            # copies it instead of inflating it again for nothing.
+            stored = info.filename == f"resources/{PACKED}"
+            info.compress_type = zipfile.ZIP_STORED if stored else zipfile.ZIP_DEFLATED
             mode = 0o755 if path.suffix in (".so", ".dll", ".dylib") else 0o644
             info.external_attr = (0o100000 | mode) << 16
             zf.writestr(info, path.read_bytes())

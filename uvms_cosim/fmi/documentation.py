@@ -23,8 +23,10 @@ def host_requirements(standalone: bool) -> str:
     if standalone:
         body = [
             f"This FMU carries its own Python {platform.python_version()} runtime and numpy "
-            "under `resources/python/` (licences under `documentation/licenses/`), so no "
-            "Python is needed on the machine.",
+            "packed in `resources/python-runtime.zip` (licences under "
+            "`documentation/licenses/`), so no Python is needed on the machine. The FMU "
+            "unpacks it into `resources/python/` the first time it starts its own "
+            "interpreter, so the folder the host unzipped the FMU into must be writable.",
             "",
             f"- A C or C++ host (libcosim, fmusim, ...) on linux64 ({machine}) needs only "
             "the system's glibc (2.36 or newer), libstdc++, libz and libffi.",

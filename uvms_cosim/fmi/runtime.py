@@ -1,8 +1,11 @@
-"""The Python runtime a standalone FMU carries, under ``resources/python/``.
+"""The Python runtime a standalone FMU carries, as ``resources/python-runtime.zip``.
 
-A standalone FMU runs where no Python is installed: its FMI guard loads the bundled
-``libpython`` and starts it with this folder as its home (see
-``guard/embedded_python.c``). The folder holds
+A standalone FMU runs where no Python is installed: its FMI guard unpacks that archive
+into ``resources/python/``, loads the bundled ``libpython`` and starts it with that
+folder as its home (see ``guard/embedded_python.c``). The archive is stored in the FMU
+without compression (its members are deflated inside it), so a host unzipping the FMU
+only copies it; it is inflated only where the FMU starts its own interpreter, not
+where the host's Python of the same version runs the FMU. The folder holds
 
 ``libpython3.11.so.1.0``
     the builder's shared libpython, stripped;
@@ -42,6 +45,8 @@ from pathlib import Path
 
 RUNTIME_DIR = "python"
 """The runtime's folder inside ``resources/``: the embedded interpreter's home."""
+PACKED = "python-runtime.zip"
+"""The archive of that folder inside ``resources/``, which the FMU carries instead."""
 
 VERSION = f"{sys.version_info.major}.{sys.version_info.minor}"
 STDLIB_ZIP = f"python{sys.version_info.major}{sys.version_info.minor}.zip"
@@ -170,12 +175,19 @@ class Runtime:
         self._modules.update(traced_modules(resources, slaves, self.site))
 
     def install(self, fmu_dir: Path) -> Path:
-        """Put the runtime under the resources of the unzipped FMU ``fmu_dir``: what
-        `trace` found, or else what this FMU's own slave imports.
+        """Put the runtime into the resources of the unzipped FMU ``fmu_dir``, packed:
+        what `trace` found, or else what this FMU's own slave imports.
 
-        Returns the runtime folder (``resources/python``).
+        Returns the archive (``resources/python-runtime.zip``).
         """
         fmu_dir = Path(fmu_dir)
+        home = self._write_home(fmu_dir)
+        packed = home.with_name(PACKED)
+        _pack(home, packed)
+        shutil.rmtree(home)
+        return packed
+
+    def _write_home(self, fmu_dir: Path) -> Path:
         home = fmu_dir / "resources" / RUNTIME_DIR
         if home.exists():
             shutil.rmtree(home)
@@ -269,3 +281,13 @@ class Runtime:
         dist = next(self.site.glob("numpy-*.dist-info"), None)
         if dist is not None and (dist / "licenses").is_dir():
             shutil.copytree(dist / "licenses", target / "numpy", dirs_exist_ok=True)
+
+
+def _pack(home: Path, target: Path) -> None:
+    """Zip the folder ``home`` into ``target``, deflated, byte for byte reproducibly."""
+    with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for path in sorted(p for p in home.rglob("*") if p.is_file()):
+            info = zipfile.ZipInfo(path.relative_to(home).as_posix(), date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o100000 | (path.stat().st_mode & 0o777)) << 16
+            zf.writestr(info, path.read_bytes())

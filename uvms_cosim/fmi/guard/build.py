@@ -15,7 +15,8 @@ from pathlib import Path
 from ..declarations import Component
 
 HERE = Path(__file__).parent
-SOURCES = ("guard.c", "fmi2_abi.h", "embedded_python.c", "embedded_python.h")
+SOURCES = ("guard.c", "fmi2_abi.h", "embedded_python.c", "embedded_python.h", "unpack.c",
+           "unpack.h")
 FORWARD_SUFFIX = "_pythonfmu"
 """pythonfmu's library is kept as ``binaries/linux64/<model>_pythonfmu.so``."""
 
@@ -50,6 +51,8 @@ class PythonEnvironment:
         libpython: it loads the bundled one by path).
     preload : inside the home, the list of modules imported when the interpreter
         starts, or "".
+    packed : beside the home, the archive the home is unpacked from when the
+        interpreter is started from it and the home does not exist yet, or "".
     """
 
     home: str
@@ -60,6 +63,7 @@ class PythonEnvironment:
     stdlib_probe: str
     standalone: bool = False
     preload: str = ""
+    packed: str = ""
 
     @classmethod
     def current(cls) -> PythonEnvironment:
@@ -100,7 +104,7 @@ class PythonEnvironment:
         current = cls.current()
         return cls(runtime.RUNTIME_DIR, (), Path(current.soname), current.soname,
                    runtime.HOME_PATHS, runtime.STDLIB_ZIP, standalone=True,
-                   preload=runtime.PRELOAD)
+                   preload=runtime.PRELOAD, packed=runtime.PACKED)
 
 
 def _c_string(text: str) -> str:
@@ -200,6 +204,7 @@ def generate_header(component: Component, model_identifier: str, guid: str,
         f"#define GUARD_HOME_PATHS {', '.join(_c_string(p) for p in python.home_paths)}",
         f"#define GUARD_STDLIB_PROBE {_c_string(python.stdlib_probe)}",
         f"#define GUARD_PRELOAD {_c_string(python.preload)}",
+        f"#define GUARD_PACKED {_c_string(python.packed)}",
         f"#define GUARD_CAN_GET_AND_SET_FMU_STATE {int(can_get_and_set_state)}",
         f"#define GUARD_CAN_SERIALIZE_FMU_STATE {int(can_serialize_state)}",
         f"#define GUARD_N_VARIABLES {len(component.variables)}",
@@ -242,7 +247,7 @@ def compile_guard(header: str, output: Path, python: PythonEnvironment,
         # random name out of the binary.
         include = sysconfig.get_paths()["include"]
         command = [compiler, *CFLAGS, "-I.", f"-I{include}", "guard.c", "embedded_python.c",
-                   "-o", "guard.so", "-Wl,-z,defs", "-Wl,--build-id=sha1", "-ldl",
+                   "unpack.c", "-o", "guard.so", "-Wl,-z,defs", "-Wl,--build-id=sha1", "-ldl",
                    "-lpthread", "-lm"]
         if not python.standalone:
             # Linked by name although only reached through dlsym, so that the loader

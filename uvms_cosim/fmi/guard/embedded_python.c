@@ -23,6 +23,7 @@
 #include <sys/stat.h>
 
 #include "embedded_python.h"
+#include "unpack.h"
 
 #define PYTHON_FUNCTIONS(X) \
     X(Py_IsInitialized) X(Py_GetVersion) X(PyPreConfig_InitIsolatedConfig) \
@@ -226,6 +227,12 @@ static int start_here(const embedded_python_setup *setup, char *error, size_t si
 {
     char probe[PATH_MAX];
     snprintf(probe, sizeof probe, "%s/%s", setup->home, setup->stdlib_probe);
+    /* Unpacked only here, where it is needed: a host whose own Python runs the FMU
+     * never pays for inflating the runtime. */
+    const int unpack = setup->packed[0] && !is_directory(setup->home)
+                       && is_file(setup->packed);
+    if (unpack && unpack_archive(setup->packed, setup->home, error, size))
+        return -1;
     if (!is_directory(setup->home)) {
         snprintf(error, size, "the Python home '%s' is not a folder", setup->home);
         return -1;
@@ -277,8 +284,9 @@ static int start_here(const embedded_python_setup *setup, char *error, size_t si
      * released until a call needs it. */
     py.PyEval_SaveThread();
     thread_attached = 1;
-    snprintf(origin, sizeof origin, "Python %.*s started from %s%s%s%s",
+    snprintf(origin, sizeof origin, "Python %.*s started from %s%s%s%s%s",
              (int)strcspn(py.Py_GetVersion(), " "), py.Py_GetVersion(), setup->home,
+             unpack ? " (unpacked from its archive now)" : "",
              isolate ? ", in a link-map namespace of its own (the host runs Python " : "",
              isolate ? host_version : "", isolate ? ")" : "");
     return 0;

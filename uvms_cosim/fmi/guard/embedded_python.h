@@ -19,6 +19,8 @@ typedef struct {
                                  runtime into a link-map namespace of its own */
     const char *preload;      /* relative to home: modules to import at start, one a
                                  line, or "" */
+    const char *packed;       /* an archive of home, unpacked into it when home does not
+                                 exist and an interpreter is started here, or "" */
 } embedded_python_setup;
 
 /* Makes an interpreter available to this process, once; later calls return the first

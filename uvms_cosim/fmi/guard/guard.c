@@ -72,12 +72,14 @@ __attribute__((constructor)) static void guard_on_load(void)
 static int start_python(char *error, size_t size)
 {
     static const char *const home_paths[] = {GUARD_HOME_PATHS};
-    char home[PATH_MAX + 64], library[PATH_MAX + 128];
+    char home[PATH_MAX + 64], library[PATH_MAX + 128], packed[PATH_MAX + 64] = "";
     const char *chosen = getenv("UVMS_COSIM_PYTHONHOME");
     if (chosen && *chosen)
         snprintf(home, sizeof home, "%s", chosen);
-    else if (GUARD_STANDALONE)
+    else if (GUARD_STANDALONE) {
         snprintf(home, sizeof home, "%s/../../resources/%s", binary_dir, GUARD_PYTHONHOME);
+        snprintf(packed, sizeof packed, "%s/../../resources/%s", binary_dir, GUARD_PACKED);
+    }
     else
         snprintf(home, sizeof home, "%s", GUARD_PYTHONHOME);
     if (GUARD_STANDALONE)
@@ -88,7 +90,7 @@ static int start_python(char *error, size_t size)
     const embedded_python_setup setup = {
         library, home, GUARD_STDLIB_PROBE, home_paths,
         sizeof home_paths / sizeof *home_paths, GUARD_PYTHONPATH, first ? first : "",
-        GUARD_PYTHON_VERSION, GUARD_STANDALONE, GUARD_PRELOAD};
+        GUARD_PYTHON_VERSION, GUARD_STANDALONE, GUARD_PRELOAD, packed};
     return embedded_python_start(&setup, error, size);
 }
 
