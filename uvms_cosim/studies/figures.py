@@ -153,7 +153,9 @@ def _symlog(ax, values: Sequence[np.ndarray]) -> None:
 
 
 def _save(fig, path: Path) -> None:
-    fig.savefig(path, dpi=_DPI)
+    # Light PNG compression: the default level took a tenth of the drawing time, for
+    # files hardly smaller (these figures are mostly flat colour).
+    fig.savefig(path, dpi=_DPI, pil_kwargs={"compress_level": 1})
 
 
 def _stacked(path: Path, runs: Sequence[Curves], colours: Sequence[str], role: str,
@@ -184,7 +186,9 @@ def _stacked(path: Path, runs: Sequence[Curves], colours: Sequence[str], role: s
             _symlog(ax, drawn)
         ax.set_ylabel(f"{names[k] if k < len(names) else k + 1} ({unit})")
         ax.grid(True, alpha=0.3)
-    axes[0].set_title(title)
+    # The title's height given: matplotlib would otherwise measure every tick label
+    # of the panel to place it, a tenth of the drawing time.
+    axes[0].set_title(title, y=1.0)
     _legend(fig, axes[0])
     axes[-1].set_xlabel("time (s)")
     _save(fig, path)
@@ -211,7 +215,7 @@ def _errors(path: Path, runs: Sequence[Curves], colours: Sequence[str]) -> bool:
                         linewidth=1.0)
         ax.set_ylabel(f"e{k + 1} (rad)")
         ax.grid(True, alpha=0.3)
-    axes[0].set_title("Joint tracking error e = q_d - q")
+    axes[0].set_title("Joint tracking error e = q_d - q", y=1.0)
     _legend(fig, axes[0])
     axes[-1].set_xlabel("time (s)")
     _save(fig, path)
@@ -241,7 +245,7 @@ def _space(path: Path, runs: Sequence[Curves], colours: Sequence[str]) -> bool:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_title("End-effector path in frame 0")
+    ax.set_title("End-effector path in frame 0", y=1.0)
     _legend(fig, ax)
     _save(fig, path)
     return True
@@ -267,11 +271,41 @@ def _nn(path: Path, runs: Sequence[Curves], colours: Sequence[str]) -> bool:
             _symlog(ax, drawn)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-    axes[0].set_title("NN weight norms and Lyapunov function")
+    axes[0].set_title("NN weight norms and Lyapunov function", y=1.0)
     _legend(fig, axes[0])
     axes[-1].set_xlabel("time (s)")
     _save(fig, path)
     return True
+
+
+FIGURES = ("joints.png", "ee_axes.png", "ee_3d.png", "errors.png", "voltages.png",
+           "nn.png")
+"""The figure files, in the order they are drawn."""
+
+
+def draw_figure(name: str, out_dir: str | Path, runs: Sequence[Curves]) -> bool:
+    """Draw figure ``name`` (one of FIGURES) of ``runs`` into ``out_dir``.
+
+    Returns False, writing nothing, when the runs lack the signals it shows.
+    """
+    path = Path(out_dir) / name
+    colours = run_colours(runs)
+    if name == "joints.png":
+        return _stacked(path, runs, colours, "q", "q_d", [f"q{k}" for k in (1, 2, 3)], "rad",
+                        "Joint positions: tracking (paper Fig. 2)")
+    if name == "ee_axes.png":
+        return _stacked(path, runs, colours, "ee", "ee_d", ["x", "y", "z"], "m",
+                        "End-effector position per axis (paper Fig. 3)")
+    if name == "ee_3d.png":
+        return _space(path, runs, colours)
+    if name == "errors.png":
+        return _errors(path, runs, colours)
+    if name == "voltages.png":
+        return _stacked(path, runs, colours, "u", None, [f"u{k}" for k in (1, 2, 3)], "V",
+                        "Armature voltages u_e (symmetric-log axis)", symlog=True)
+    if name == "nn.png":
+        return _nn(path, runs, colours)
+    raise ValueError(f"no figure {name!r}; the figures are {', '.join(FIGURES)}")
 
 
 def write_figures(out_dir: str | Path, runs: Sequence[Curves]) -> list[Path]:
@@ -287,25 +321,4 @@ def write_figures(out_dir: str | Path, runs: Sequence[Curves]) -> list[Path]:
     list of Path
         The PNG files written.
     """
-    out = Path(out_dir)
-    colours = run_colours(runs)
-    joints = [f"q{k}" for k in (1, 2, 3)]
-    axes = ["x", "y", "z"]
-    jobs = [
-        ("joints.png", lambda p: _stacked(p, runs, colours, "q", "q_d", joints, "rad",
-                                          "Joint positions: tracking (paper Fig. 2)")),
-        ("ee_axes.png", lambda p: _stacked(p, runs, colours, "ee", "ee_d", axes, "m",
-                                           "End-effector position per axis (paper Fig. 3)")),
-        ("ee_3d.png", lambda p: _space(p, runs, colours)),
-        ("errors.png", lambda p: _errors(p, runs, colours)),
-        ("voltages.png", lambda p: _stacked(p, runs, colours, "u", None,
-                                            [f"u{k}" for k in (1, 2, 3)], "V",
-                                            "Armature voltages u_e (symmetric-log axis)",
-                                            symlog=True)),
-        ("nn.png", lambda p: _nn(p, runs, colours)),
-    ]
-    written = []
-    for name, draw in jobs:
-        if draw(out / name):
-            written.append(out / name)
-    return written
+    return [Path(out_dir) / name for name in FIGURES if draw_figure(name, out_dir, runs)]
