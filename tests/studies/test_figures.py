@@ -7,8 +7,10 @@ import pytest
 
 from uvms_cosim.studies.figures import (
     CONTROLLER_COLOURS,
+    FIGURES,
     OTHER_COLOURS,
     Curves,
+    draw_figure,
     envelope,
     envelope_indices,
     run_colours,
@@ -82,3 +84,12 @@ def test_write_figures_draws_what_the_signals_allow(tmp_path, paper_like_run):
                                                "voltages.png"]
     for path in written:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_draw_figure_names_the_figures_it_knows(tmp_path, paper_like_run):
+    with pytest.raises(ValueError) as err:
+        draw_figure("joint.png", tmp_path, [paper_like_run])
+    assert str(err.value) == ("no figure 'joint.png'; the figures are joints.png, "
+                              "ee_axes.png, ee_3d.png, errors.png, voltages.png, nn.png")
+    assert not any(tmp_path.iterdir())
+    assert len(FIGURES) == 6
