@@ -332,10 +332,9 @@ int embedded_python_start(const embedded_python_setup *setup, char *error, size_
         int failed = use_host(setup, &used, start_error, sizeof start_error);
         if (!failed && !used)
             failed = start_here(setup, start_error, sizeof start_error);
-        /* Isolated, pythonfmu's own thread state per call is used on threads other than
-         * the first: a key of the host's libc per FMU would run into the runtime's. */
-        if (!failed && !isolate
-            && pthread_key_create(&state_key, release_state_at_thread_end)) {
+        /* One key of the host's libc: isolated, below the keys reserved for the
+         * runtime's libc (see load_isolated), so that the two never share a number. */
+        if (!failed && pthread_key_create(&state_key, release_state_at_thread_end)) {
             snprintf(start_error, sizeof start_error, "no thread-specific key is left");
             failed = 1;
         }
@@ -357,7 +356,7 @@ void embedded_python_attach(void)
     if (guest_ctype_init)
         guest_ctype_init();
     /* A host thread that runs Python code has its own state; pythonfmu uses it. */
-    if (!isolate && !py.PyGILState_GetThisThreadState()) {
+    if (!py.PyGILState_GetThisThreadState()) {
         py.PyGILState_Ensure();
         pthread_setspecific(state_key, py.PyEval_SaveThread());
     }
@@ -366,7 +365,7 @@ void embedded_python_attach(void)
 
 void embedded_python_detach(void)
 {
-    if (!thread_attached || isolate)
+    if (!thread_attached)
         return;
     PyThreadState *state = pthread_getspecific(state_key);
     if (state) {
