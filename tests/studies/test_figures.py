@@ -10,6 +10,7 @@ from uvms_cosim.studies.figures import (
     FIGURES,
     OTHER_COLOURS,
     Curves,
+    decade_label,
     draw_figure,
     envelope,
     envelope_indices,
@@ -93,3 +94,9 @@ def test_draw_figure_names_the_figures_it_knows(tmp_path, paper_like_run):
                               "ee_axes.png, ee_3d.png, errors.png, voltages.png, nn.png")
     assert not any(tmp_path.iterdir())
     assert len(FIGURES) == 6
+
+
+def test_symmetric_log_labels_are_plain_text_powers_of_ten():
+    assert [decade_label(v) for v in (0.0, 1.0, 1e3, -1e3, 1e-2, -1e-2, 10.0)] == [
+        "0", "10⁰", "10³", "−10³", "10⁻²", "−10⁻²", "10¹"]
+    assert decade_label(2.5) == "2.5" and decade_label(-30.0) == "−30"

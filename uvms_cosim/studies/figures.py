@@ -143,13 +143,32 @@ def _legend(fig, handles_of) -> None:
                    fontsize="small", frameon=False, bbox_to_anchor=(0.5, 1.0))
 
 
+_SUPERSCRIPTS = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def decade_label(value: float, _position: object = None) -> str:
+    """A symmetric-log tick label: "0", "10³", "−10⁻²", or the number itself when it is
+    not a power of ten. Plain text: matplotlib's default labels are mathtext, whose
+    parser took a tenth of the drawing time of the figures with such axes."""
+    if value == 0.0:
+        return "0"
+    exponent = math.log10(abs(value))
+    sign = "−" if value < 0 else ""
+    if abs(exponent - round(exponent)) > 1e-9:
+        return f"{value:g}".replace("-", "−")
+    return f"{sign}10{str(round(exponent)).translate(_SUPERSCRIPTS)}"
+
+
 def _symlog(ax, values: Sequence[np.ndarray]) -> None:
     """A symmetric-log y axis, linear up to the power of ten below the typical level."""
+    from matplotlib.ticker import FuncFormatter
+
     finite = np.concatenate([np.abs(v[np.isfinite(v)]) for v in values]) if values else []
     typical = float(np.median(finite)) if len(finite) else 0.0
     if typical <= 0.0:
         return
     ax.set_yscale("symlog", linthresh=10.0 ** math.floor(math.log10(typical)))
+    ax.yaxis.set_major_formatter(FuncFormatter(decade_label))
 
 
 def _save(fig, path: Path) -> None:
