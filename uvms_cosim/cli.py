@@ -56,15 +56,19 @@ class CommandError(Exception):
 
 # --------------------------------------------------------------------------- FMUs
 STANDALONE_FMU_DIR = Path("build/fmus-standalone")
+FMI3_FMU_DIR = Path("build/fmus-fmi3")
 
 
-def build_command(out: Path, standalone: bool = False) -> int:
+def build_command(out: Path, standalone: bool = False, fmi_version: int = 2) -> int:
     """``uvms-cosim build``: build every built-in FMU into ``out``; the paths go to
     stdout, each FMU's size to stderr."""
     from .fmi.build import build_fmus
 
+    if standalone and fmi_version == 3:
+        raise CommandError("--standalone: standalone FMUs are built for FMI 2.0 only; "
+                           "leave out --fmi-version 3 or --standalone")
     check_fmu_dir(out, must_exist=False, option="--out")
-    for path in build_fmus(Path(out), standalone=standalone):
+    for path in build_fmus(Path(out), standalone=standalone, fmi_version=fmi_version):
         print(path)
         print(f"{path.name}: {path.stat().st_size / 1e6:.1f} MB", file=sys.stderr)
     return 0
@@ -413,8 +417,10 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="build the FMUs",
                        description="Build every built-in FMU.")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="output folder (default: build/fmus, or build/fmus-standalone "
-                        "with --standalone)")
+                   help="output folder (default: build/fmus, build/fmus-standalone "
+                        "with --standalone, build/fmus-fmi3 with --fmi-version 3)")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2, metavar="{2,3}",
+                   help="build FMI 2.0 (default) or FMI 3.0 co-simulation FMUs")
     p.add_argument("--standalone", action="store_true",
                    help="each FMU carries its own Python runtime and numpy, to run where "
                         "no Python is installed")
@@ -612,8 +618,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # The command as typed, recorded in the manifest of what it writes.
         command = ["uvms-cosim", *(sys.argv[1:] if argv is None else map(str, argv))]
         if args.command == "build":
-            default = STANDALONE_FMU_DIR if args.standalone else DEFAULT_FMU_DIR
-            return build_command(args.out or default, args.standalone)
+            default = (FMI3_FMU_DIR if args.fmi_version == 3 else
+                       STANDALONE_FMU_DIR if args.standalone else DEFAULT_FMU_DIR)
+            return build_command(args.out or default, args.standalone, args.fmi_version)
         if args.command == "validate":
             return validate_command(args.fmus, args.fmu_dir, not args.no_rebuild)
         if args.command == "export-ssp":

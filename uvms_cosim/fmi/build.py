@@ -12,6 +12,11 @@ For each FMU of ``declarations.COMPONENTS``:
    deterministically (sorted entries, fixed time stamps), with a record of what the
    FMU was built from (:data:`BUILD_RECORD`, :func:`source_digest`).
 
+``fmi_version=3`` builds the FMI 3.0 variants with pythonfmu3 from the same table:
+the slave ``fmus/<Name>/<name>_fmi3_slave.py``, the modelDescription of
+``uvms_cosim.fmi.model_description3`` (vectors as arrays), and the FMI 3.0 guard
+``uvms_cosim.fmi.guard3`` when it is available.
+
 The FMUs need, at run time, a Python with numpy; not uvms_cosim.
 """
 
@@ -33,6 +38,7 @@ from .declarations import COMPONENTS, Component
 from .documentation import write_documentation
 from .folders import FMUS_DIR
 from .model_description import COSIMULATION_OPTIONS, finalize
+from .model_description3 import model_description
 from .runtime import Runtime
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
@@ -47,17 +53,25 @@ in the host and in the processes it starts."""
 SLAVE_ENTRY = "fmi/slave_base.py"
 """The module of the package that each FMU's slave imports."""
 
+SLAVE_ENTRIES = {2: SLAVE_ENTRY, 3: "fmi/slave3.py"}
+"""The module of the package that each FMU's slave imports, by FMI version."""
+
+FMI_VERSIONS = (2, 3)
+"""The FMI versions the FMUs are built for; 2 is the default."""
+
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
-def slave_module(name: str) -> Path:
-    """The slave module of FMU ``name``: ``fmus/<Name>/<name lower case>_slave.py``.
+def slave_module(name: str, fmi_version: int = 2) -> Path:
+    """The slave module of FMU ``name``: ``fmus/<Name>/<name lower case>_slave.py``
+    (``..._fmi3_slave.py`` for FMI 3.0).
 
     Its file name differs for each FMU because pythonfmu imports the slave module by
     name, and a second FMU with the same module name in one process would silently
     get the first one's class.
     """
-    return FMUS_DIR / name / f"{name.lower()}_slave.py"
+    suffix = "_fmi3_slave.py" if fmi_version == 3 else "_slave.py"
+    return FMUS_DIR / name / f"{name.lower()}{suffix}"
 
 
 def embedded_modules(entry: str = SLAVE_ENTRY) -> list[str]:
@@ -99,14 +113,14 @@ def embedded_modules(entry: str = SLAVE_ENTRY) -> list[str]:
     return sorted(str(Path(r)) for r in needed)
 
 
-def _stage(name: str, stage: Path) -> Path:
+def _stage(name: str, stage: Path, fmi_version: int = 2) -> Path:
     """Copy the slave and the embedded package into ``stage``; return the slave path."""
-    source = slave_module(name)
+    source = slave_module(name, fmi_version)
     if not source.is_file():
-        raise FileNotFoundError(f"no slave module for {name}: {source}")
+        raise FileNotFoundError(f"no FMI {fmi_version}.0 slave module for {name}: {source}")
     script = stage / source.name
     shutil.copy2(source, script)
-    for rel in embedded_modules():
+    for rel in embedded_modules(SLAVE_ENTRIES[fmi_version]):
         target = stage / EMBEDDED_PACKAGE / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(PACKAGE_DIR / rel, target)
@@ -169,23 +183,31 @@ def _forget_staged_modules(slave: str, before_modules: set[str], before_path: li
 
 
 def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = True,
-              runtime: Runtime | None = None) -> Path:
+              runtime: Runtime | None = None, fmi_version: int = 2) -> Path:
     """Build FMU ``name`` into ``out_dir`` and return the path of ``<name>.fmu``.
 
     ``guard=False`` leaves pythonfmu's binary unwrapped even when the FMI guard layer
     is available (to tell a problem of the guard from one of the slave). With a
     ``runtime``, the FMU is standalone: it carries that Python runtime and its guard
-    starts it (see `uvms_cosim.fmi.runtime`).
+    starts it (see `uvms_cosim.fmi.runtime`). ``fmi_version=3`` builds the FMI 3.0
+    variant (see the module's docstring).
 
     Raises
     ------
     KeyError
         For a name that is not in ``declarations.COMPONENTS``.
     ValueError
-        For a standalone FMU without the guard, which is what starts its runtime.
+        For a standalone FMU without the guard, which is what starts its runtime, or
+        of FMI 3.0 (not available), or an FMI version other than 2 and 3.
     """
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"FMI version {fmi_version!r}: expected 2 or 3")
     if runtime is not None and not guard:
         raise ValueError(f"{name}: a standalone FMU needs the FMI guard")
+    if fmi_version == 3:
+        if runtime is not None:
+            raise ValueError(f"{name}: standalone FMUs are built for FMI 2.0 only")
+        return _build_fmu3(name, Path(out_dir), guard=guard)
     from pythonfmu import FmuBuilder  # imported here: the FMUs never need the builder
 
     component = COMPONENTS[name]
@@ -229,6 +251,51 @@ def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = Tr
     return target
 
 
+def _build_fmu3(name: str, out_dir: Path, *, guard: bool) -> Path:
+    """The FMI 3.0 part of :func:`build_fmu`."""
+    from pythonfmu3 import FmuBuilder  # imported here: the FMUs never need the builder
+
+    component = COMPONENTS[name]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    before_modules, before_path = set(sys.modules), list(sys.path)
+    with tempfile.TemporaryDirectory(prefix=f"uvms_{name}_fmi3_") as tmp:
+        tmp = Path(tmp)
+        stage = tmp / "stage"
+        stage.mkdir()
+        script = _stage(name, stage, 3)
+        try:
+            built = FmuBuilder.build_FMU(script, dest=tmp / "built",
+                                         project_files=[stage / EMBEDDED_PACKAGE])
+        finally:
+            _forget_staged_modules(script.stem, before_modules, before_path)
+        unzipped = tmp / "fmu"
+        with zipfile.ZipFile(built) as zf:
+            zf.extractall(unzipped)
+        md_path = unzipped / "modelDescription.xml"
+        md_path.write_bytes(model_description(component, md_path.read_bytes()))
+        guarded = guard and install_guard3(unzipped, component)
+        write_documentation(unzipped, name, standalone=False)
+        _write_record(unzipped, name, {"guard": guarded, "fmi_version": 3})
+        target = out_dir / f"{name}.fmu"
+        _zip_dir(unzipped, target)
+    return target
+
+
+def install_guard3(fmu_dir: Path, component: Component) -> bool:
+    """Install the compiled FMI 3.0 guard into an unzipped FMI 3.0 FMU, if available.
+
+    Returns
+    -------
+    True if the guard was installed, False if ``uvms_cosim.fmi.guard3`` does not exist.
+    """
+    if not (PACKAGE_DIR / "fmi" / "guard3" / "__init__.py").is_file():
+        return False
+    from . import guard3
+
+    guard3.install(fmu_dir, component)
+    return True
+
+
 def _guid(xml: bytes) -> str:
     import xml.etree.ElementTree as ET
 
@@ -236,26 +303,36 @@ def _guid(xml: bytes) -> str:
 
 
 def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None = None,
-               *, guard: bool = True, standalone: bool = False) -> list[Path]:
+               *, guard: bool = True, standalone: bool = False,
+               fmi_version: int = 2) -> list[Path]:
     """Build the FMUs ``names`` (default: all four) into ``out_dir``.
 
     Parameters
     ----------
     out_dir : destination folder, created if missing.
-    names : model names from ``declarations.COMPONENTS``; None builds every FMU.
+    names : model names from ``declarations.COMPONENTS``; None builds every FMU (for
+        FMI 3.0: every FMU that has an FMI 3.0 slave module).
     guard : install the FMI guard layer when it is available (see :func:`build_fmu`).
     standalone : give each FMU its own Python runtime (see :func:`build_fmu`).
+    fmi_version : 2 or 3 (see :func:`build_fmu`).
 
     Returns
     -------
     The paths of the built ``<Name>.fmu`` files, in the order of ``names``.
     """
-    selected = list(COMPONENTS) if names is None else list(names)
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"FMI version {fmi_version!r}: expected 2 or 3")
+    if names is None:
+        selected = [n for n in COMPONENTS if slave_module(n, fmi_version).is_file()]
+    else:
+        selected = list(names)
     unknown = [n for n in selected if n not in COMPONENTS]
     if unknown:
         raise KeyError(f"unknown FMU(s) {unknown}; known: {list(COMPONENTS)}")
-    if not _builder_has_binaries():
-        return _build_in_subprocess(Path(out_dir), selected, guard, standalone)
+    if not _builder_has_binaries(fmi_version):
+        return _build_in_subprocess(Path(out_dir), selected, guard, standalone, fmi_version)
+    if fmi_version == 3:
+        return [build_fmu(name, out_dir, guard=guard, fmi_version=3) for name in selected]
     bundled = None
     if standalone:  # one runtime for all, traced together, each module compiled once
         bundled = Runtime()
@@ -265,7 +342,7 @@ def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None =
     return [build_fmu(name, out_dir, guard=guard, runtime=bundled) for name in selected]
 
 
-def _builder_has_binaries() -> bool:
+def _builder_has_binaries(fmi_version: int = 2) -> bool:
     """False when ``pythonfmu`` in this process is a copy embedded in a loaded FMU.
 
     Each FMU ships pythonfmu's Python files (without its binaries) in its resources
@@ -273,21 +350,25 @@ def _builder_has_binaries() -> bool:
     process that loaded one of our FMUs before importing pythonfmu itself therefore
     imports that copy, which cannot build FMUs.
     """
+    if fmi_version == 3:
+        from pythonfmu3 import FmuBuilder as FmuBuilder3
+
+        return FmuBuilder3.has_binary()
     from pythonfmu import FmuBuilder
 
     return FmuBuilder.has_binary()
 
 
 def _build_in_subprocess(out_dir: Path, names: list[str], guard: bool,
-                         standalone: bool = False) -> list[Path]:
+                         standalone: bool = False, fmi_version: int = 2) -> list[Path]:
     """Run :func:`build_fmus` in a fresh interpreter, where the installed pythonfmu loads."""
     code = (
         "import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
-        "build_fmus(Path(sys.argv[1]), sys.argv[3:], guard=sys.argv[2] != 'no-guard', "
-        "standalone=sys.argv[2] == 'standalone')"
+        "build_fmus(Path(sys.argv[1]), sys.argv[4:], guard=sys.argv[2] != 'no-guard', "
+        "standalone=sys.argv[2] == 'standalone', fmi_version=int(sys.argv[3]))"
     )
     mode = "standalone" if standalone else "guard" if guard else "no-guard"
-    args = [sys.executable, "-c", code, str(out_dir), mode, *names]
+    args = [sys.executable, "-c", code, str(out_dir), mode, str(fmi_version), *names]
     done = subprocess.run(args, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"building {names} failed:\n{done.stderr.strip()}")
@@ -302,8 +383,11 @@ GENERATOR_SOURCES = ("fmi/build.py", "fmi/model_description.py", "fmi/documentat
                      "fmi/readme.py")
 """Modules that shape an FMU without being embedded in it."""
 
+GENERATOR_SOURCES3 = ("fmi/model_description3.py",)
+"""Modules that shape an FMI 3.0 FMU, in addition to :data:`GENERATOR_SOURCES`."""
 
-def _environment() -> dict[str, object]:
+
+def _environment(fmi_version: int = 2) -> dict[str, object]:
     """The builder's Python, which the FMU's compiled layer links and points at."""
     import sysconfig
     from importlib.metadata import version
@@ -311,7 +395,8 @@ def _environment() -> dict[str, object]:
     paths = sysconfig.get_paths()
     return {"python": sys.version, "prefix": sys.base_prefix,
             "site": sorted({paths["purelib"], paths["platlib"]}),
-            "pythonfmu": version("pythonfmu")}
+            **({"pythonfmu3": version("pythonfmu3")} if fmi_version == 3 else
+               {"pythonfmu": version("pythonfmu")})}
 
 
 def source_digest(name: str, options: Mapping[str, object]) -> str | None:
@@ -322,7 +407,10 @@ def source_digest(name: str, options: Mapping[str, object]) -> str | None:
     the build options and the builder's Python. None when this installation has no
     slave module for ``name`` (it cannot build the FMU, so nothing can be stale).
     """
-    slave = slave_module(name)
+    fmi_version = options.get("fmi_version", 2)
+    if fmi_version not in FMI_VERSIONS:
+        return None
+    slave = slave_module(name, fmi_version)
     if not slave.is_file():
         return None
     digest = hashlib.sha256()
@@ -333,14 +421,15 @@ def source_digest(name: str, options: Mapping[str, object]) -> str | None:
 
     add("name", name.encode())
     add("options", json.dumps(dict(options), sort_keys=True).encode())
-    add("environment", json.dumps(_environment(), sort_keys=True).encode())
+    add("environment", json.dumps(_environment(fmi_version), sort_keys=True).encode())
     add("declarations", repr(COMPONENTS[name]).encode())
     add(f"fmus/{name}/{slave.name}", slave.read_bytes())
-    for rel in sorted({*embedded_modules(), *GENERATOR_SOURCES}):
+    generators = GENERATOR_SOURCES + (GENERATOR_SOURCES3 if fmi_version == 3 else ())
+    for rel in sorted({*embedded_modules(SLAVE_ENTRIES[fmi_version]), *generators}):
         add(f"uvms_cosim/{rel}", (PACKAGE_DIR / rel).read_bytes())
     if options.get("standalone"):
         add("uvms_cosim/fmi/runtime.py", (PACKAGE_DIR / "fmi" / "runtime.py").read_bytes())
-    guard_dir = PACKAGE_DIR / "fmi" / "guard"
+    guard_dir = PACKAGE_DIR / "fmi" / ("guard3" if fmi_version == 3 else "guard")
     if options.get("guard"):
         for path in sorted(guard_dir.glob("*")):
             if path.suffix in (".py", ".c", ".h"):

@@ -72,6 +72,11 @@ class Component:
         return self.name in ("NNController", "PDController")
 
 
+def element_description(description: str, k: int) -> str:
+    """The description of element k (from 1) of a vector described by ``description``."""
+    return f"{description}, joint/axis {k}"
+
+
 def _vector(
     name: str, causality: str, unit: str, description: str, start=None, type_: str = "Real"
 ) -> list[Variable]:
@@ -79,7 +84,7 @@ def _vector(
     for k in range(3):
         value = None if start is None else start[k]
         out.append(Variable(f"{name}[{k + 1}]", type_, causality, unit,
-                            f"{description}, joint/axis {k + 1}", value))
+                            element_description(description, k + 1), value))
     return out
 
 

@@ -43,16 +43,18 @@ def private_name(package_dir: Path) -> str:
     return PREFIX + digest[:16]
 
 
-def load(package_dir: Path) -> ModuleType:
+def load(package_dir: Path, slave: str = "fmi.slave_base") -> ModuleType:
     """Import the uvms_cosim copy in ``package_dir`` and return its FMU slave module.
 
     Parameters
     ----------
     package_dir : the ``uvms_cosim_embedded`` folder inside the FMU's resources folder.
+    slave : the slave module inside the package: ``fmi.slave_base`` (FMI 2.0) or
+        ``fmi.slave3`` (FMI 3.0).
 
     Returns
     -------
-    The copy's ``fmi.slave_base`` module (which holds the slave base classes).
+    The copy's slave module (which holds the slave base classes).
     """
     package_dir = Path(package_dir).resolve()
     name = private_name(package_dir)
@@ -69,4 +71,4 @@ def load(package_dir: Path) -> ModuleType:
         except BaseException:
             del sys.modules[name]
             raise
-    return importlib.import_module(f"{name}.fmi.slave_base")
+    return importlib.import_module(f"{name}.{slave}")

@@ -1,0 +1,157 @@
+"""The FMI 3.0 FMUs: arrays from the declaration table, their modelDescription, fmpy."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uvms_cosim.fmi.arrays import array_variables, fmi3_variables
+from uvms_cosim.fmi.declarations import COMPONENTS, Component, Variable
+from uvms_cosim.fmi.model_description import base_units
+
+pytestmark = pytest.mark.fmi
+
+_BUILD3 = ("import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
+           "build_fmus(Path(sys.argv[1]), fmi_version=3)")
+
+
+@pytest.fixture(scope="module")
+def fmus3(tmp_path_factory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("fmus3")
+    subprocess.run([sys.executable, "-c", _BUILD3, str(out)], check=True,
+                   capture_output=True, timeout=600)
+    return {name: out / f"{name}.fmu" for name in COMPONENTS}
+
+
+def _model_description(fmu: Path) -> ET.Element:
+    with zipfile.ZipFile(fmu) as zf:
+        return ET.fromstring(zf.read("modelDescription.xml"))
+
+
+# ------------------------------------------------------------------ arrays of the table
+def test_vectors_become_arrays_in_table_order():
+    arrays = {a.name: a for a in array_variables(COMPONENTS["UvmsArm"])}
+    q = arrays["q"]
+    assert (q.fmi3_type, q.causality, q.unit, q.dimension) == ("Float64", "output", "rad", 3)
+    index = COMPONENTS["UvmsArm"].by_name()
+    names = [v.name for v in COMPONENTS["UvmsArm"].variables]
+    assert [names[k] for k in q.elements] == ["q[1]", "q[2]", "q[3]"]
+    assert arrays["m"].start == tuple(index[f"m[{k}]"].start for k in (1, 2, 3))
+    assert arrays["q"].description == "Joint angle"
+    assert arrays["seed"].dimension is None and arrays["seed"].fmi3_type == "Int32"
+    assert arrays["hydrodynamics"].fmi3_type == "Boolean"
+    nn = {a.name: a for a in array_variables(COMPONENTS["NNController"])}
+    assert nn["model.l"].dimension == 3 and nn["V1"].dimension is None
+
+
+@pytest.mark.parametrize("name", list(COMPONENTS))
+def test_every_scalar_is_exactly_one_element(name):
+    elements = [k for a in array_variables(COMPONENTS[name]) for k in a.elements]
+    assert elements == list(range(len(COMPONENTS[name].variables)))
+
+
+def _component(*variables: Variable) -> Component:
+    return Component("Bad", "a test component", variables)
+
+
+def test_vector_elements_must_be_consecutive_and_alike():
+    a1 = Variable("a[1]", "Real", "input", "m", "A, joint/axis 1", 0.0)
+    a2 = Variable("a[2]", "Real", "input", "m", "A, joint/axis 2", 0.0)
+    b = Variable("b", "Real", "input", "m", "B", 0.0)
+    with pytest.raises(ValueError, match="variable a is declared twice or its elements "
+                                         "are not consecutive"):
+        array_variables(_component(a1, a2, b, a1))
+    with pytest.raises(ValueError, match=r"a: element a\[2\] where a\[1\] was expected"):
+        array_variables(_component(a1, b, a2))
+    other_unit = Variable("a[2]", "Real", "input", "s", "A, joint/axis 2", 0.0)
+    with pytest.raises(ValueError, match=r"a: a\[2\] has unit 's', a\[1\] has 'm'"):
+        array_variables(_component(a1, other_unit))
+
+
+# ------------------------------------------------------------------ the built FMUs
+@pytest.mark.parametrize("name", list(COMPONENTS))
+def test_fmpy_validate_finds_no_problem(fmus3, name):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(fmus3[name])) == []
+
+
+@pytest.mark.parametrize("name", list(COMPONENTS))
+def test_model_description_follows_the_table(fmus3, name):
+    root = _model_description(fmus3[name])
+    assert root.get("fmiVersion") == "3.0"
+    variables = list(root.find("ModelVariables"))
+    declared = fmi3_variables(COMPONENTS[name])
+    assert [n.get("name") for n in variables] == [a.name for a in declared]
+    assert [n.get("valueReference") for n in variables] == [
+        str(k) for k in range(len(declared))]
+    scalars = COMPONENTS[name].variables
+    units = {u.get("name"): {k: int(e) for k, e in u.find("BaseUnit").attrib.items()}
+             for u in root.find("UnitDefinitions")}
+    for node, a in zip(variables, declared):
+        assert node.tag == a.fmi3_type
+        assert node.get("causality") == a.causality
+        dims = [d.get("start") for d in node.findall("Dimension")]
+        assert dims == ([] if a.dimension is None else [str(a.dimension)])
+        if a.elements:
+            assert node.get("variability") == scalars[a.elements[0]].variability
+        if a.causality == "parameter":
+            assert node.get("variability") == "fixed"
+        if node.get("unit"):
+            assert units[node.get("unit")] == base_units(node.get("unit"))
+        if a.causality in ("input", "parameter"):
+            # Every start value reads back to the declared value, bit for bit.
+            text = node.get("start").split()
+            starts = [scalars[k].start for k in a.elements]
+            if a.type == "Real":
+                assert [float(s) for s in text] == [float(s) for s in starts]
+            elif a.type == "Integer":
+                assert [int(s) for s in text] == starts
+            else:
+                assert text == ["true" if s else "false" for s in starts]
+        else:
+            assert node.get("start") is None
+
+
+@pytest.mark.parametrize("name", list(COMPONENTS))
+def test_model_structure_has_outputs_initial_unknowns_and_dependencies(fmus3, name):
+    component = COMPONENTS[name]
+    declared = fmi3_variables(component)
+    vr = {a.name: k for k, a in enumerate(declared)}
+    structure = _model_description(fmus3[name]).find("ModelStructure")
+    outputs = [vr[a.name] for a in declared if a.causality == "output"]
+    inputs = [vr[a.name] for a in declared if a.causality == "input"]
+    params = [vr[a.name] for a in declared if a.causality == "parameter"]
+    feedthrough = inputs if component.direct_feedthrough else []
+    out_nodes = structure.findall("Output")
+    assert [int(n.get("valueReference")) for n in out_nodes] == outputs
+    for node in out_nodes:
+        assert [int(d) for d in node.get("dependencies").split()] == feedthrough
+    initial = structure.findall("InitialUnknown")
+    assert [int(n.get("valueReference")) for n in initial] == outputs
+    for node in initial:
+        assert [int(d) for d in node.get("dependencies").split()] == sorted(feedthrough + params)
+
+
+def test_fmpy_runs_the_plant_with_array_inputs_and_parameters(fmus3):
+    """fmpy's FMU3Slave through simulate_fmu: array start values go through our setter
+    (pythonfmu3's own fails with numpy >= 2.4), and the result equals the 2.0 core."""
+    import fmpy
+
+    from uvms_cosim.fmi.components import build
+
+    result = fmpy.simulate_fmu(str(fmus3["UvmsArm"]), stop_time=0.05, step_size=1e-3,
+                               output_interval=1e-3,
+                               start_values={"u_e": [0.0, 1.0, 0.0], "m": [1.0, 1.0, 2.5]})
+    overrides = {"m[1]": 1.0, "m[2]": 1.0, "m[3]": 2.5}
+    plant = build("UvmsArm", overrides)
+    plant.reset(0.0)
+    for k in range(50):  # fmpy's communication points: start + k * interval
+        plant.step(k * 1e-3, (k + 1) * 1e-3 - k * 1e-3, [0.0, 1.0, 0.0])
+    assert np.array_equal(result["q"][-1], np.asarray(plant.x[:3]))
