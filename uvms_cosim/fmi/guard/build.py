@@ -103,7 +103,7 @@ class PythonEnvironment:
                    preload=runtime.PRELOAD)
 
 
-def _c_string(text: str) -> str:
+def c_string(text: str) -> str:
     """A C string literal for any text (octal escapes, so no digit can follow one)."""
     out = []
     for byte in text.encode("utf-8"):
@@ -184,22 +184,22 @@ def generate_header(component: Component, model_identifier: str, guid: str,
     for k, v in enumerate(component.variables):
         causality = _CAUSALITIES.get(v.causality, "GUARD_OTHER")
         variability = _VARIABILITIES.get(v.variability, "GUARD_CHANGING")
-        rows.append(f"    /* {k:4d} */ {{{_c_string(v.name)}, {_TYPES[v.type]}, {causality}, "
+        rows.append(f"    /* {k:4d} */ {{{c_string(v.name)}, {_TYPES[v.type]}, {causality}, "
                     f"{variability}}},")
-    categories = ", ".join(_c_string(c) for c in log_categories) or "NULL"
+    categories = ", ".join(c_string(c) for c in log_categories) or "NULL"
     lines = [
         f"/* Generated from uvms_cosim.fmi.declarations for {component.name}; do not edit. */",
-        f"#define GUARD_MODEL_IDENTIFIER {_c_string(model_identifier)}",
-        f"#define GUARD_GUID {_c_string(guid)}",
-        f"#define GUARD_FORWARD_LIBRARY {_c_string(model_identifier + FORWARD_SUFFIX + '.so')}",
+        f"#define GUARD_MODEL_IDENTIFIER {c_string(model_identifier)}",
+        f"#define GUARD_GUID {c_string(guid)}",
+        f"#define GUARD_FORWARD_LIBRARY {c_string(model_identifier + FORWARD_SUFFIX + '.so')}",
         f"#define GUARD_STANDALONE {int(python.standalone)}",
-        f"#define GUARD_PYTHON_VERSION {_c_string(PYTHON_VERSION)}",
-        f"#define GUARD_PYTHONHOME {_c_string(python.home)}",
-        f"#define GUARD_PYTHONPATH {_c_string(os.pathsep.join(python.path))}",
-        f"#define GUARD_LIBPYTHON_PATH {_c_string(str(python.libpython))}",
-        f"#define GUARD_HOME_PATHS {', '.join(_c_string(p) for p in python.home_paths)}",
-        f"#define GUARD_STDLIB_PROBE {_c_string(python.stdlib_probe)}",
-        f"#define GUARD_PRELOAD {_c_string(python.preload)}",
+        f"#define GUARD_PYTHON_VERSION {c_string(PYTHON_VERSION)}",
+        f"#define GUARD_PYTHONHOME {c_string(python.home)}",
+        f"#define GUARD_PYTHONPATH {c_string(os.pathsep.join(python.path))}",
+        f"#define GUARD_LIBPYTHON_PATH {c_string(str(python.libpython))}",
+        f"#define GUARD_HOME_PATHS {', '.join(c_string(p) for p in python.home_paths)}",
+        f"#define GUARD_STDLIB_PROBE {c_string(python.stdlib_probe)}",
+        f"#define GUARD_PRELOAD {c_string(python.preload)}",
         f"#define GUARD_CAN_GET_AND_SET_FMU_STATE {int(can_get_and_set_state)}",
         f"#define GUARD_CAN_SERIALIZE_FMU_STATE {int(can_serialize_state)}",
         f"#define GUARD_N_VARIABLES {len(component.variables)}",
