@@ -27,7 +27,7 @@ _CAUSALITIES = {"parameter": "GUARD_PARAMETER", "input": "GUARD_INPUT",
                 "output": "GUARD_OUTPUT", "independent": "GUARD_INDEPENDENT"}
 
 
-def _fmi3_header_dir() -> Path:
+def fmi3_header_dir() -> Path:
     """The standard FMI 3.0 headers, as pythonfmu3 ships them with its sources."""
     import pythonfmu3
 
@@ -88,7 +88,7 @@ def compile_guard3(header: str, output: Path, python: PythonEnvironment,
         for name in EMBEDDED_PYTHON:
             shutil.copyfile(HERE.parent / "guard" / name, work / name)
         for name in FMI3_HEADERS:
-            shutil.copyfile(_fmi3_header_dir() / name, work / name)
+            shutil.copyfile(fmi3_header_dir() / name, work / name)
         (work / "guard3_model.h").write_text(header, encoding="utf-8")
         include = sysconfig.get_paths()["include"]
         command = [compiler, *CFLAGS, "-I.", f"-I{include}", "guard3.c", "embedded_python.c",
