@@ -1,7 +1,16 @@
-"""A fixed-step co-simulation master for FMI 2.0 co-simulation FMUs, on fmpy.
+"""A fixed-step co-simulation master for FMI 2.0 and 3.0 co-simulation FMUs, on fmpy.
 
-It runs any FMI 2.0 CS FMUs that a :class:`~uvms_cosim.cosim.scenario.System` names, not
-only this project's: it knows nothing of the physics.
+It runs any FMI 2.0 or 3.0 CS FMUs that a :class:`~uvms_cosim.cosim.scenario.System`
+names, not only this project's, in one system: it knows nothing of the physics.
+
+FMI 3.0 arrays
+    The system sees each element of an array variable ``q`` of an FMI 3.0 FMU as a
+    scalar ``q[k]`` (see ``scenario.read_model_info``). A get of elements reads their
+    whole arrays with one fmi3GetFloat64 (Int32, Boolean) and picks the elements; a set
+    writes whole arrays, keeping the last value of each element the master set (or
+    its start value), so that one element can be connected on its own. When the
+    elements are whole arrays in order, the values go straight into the exchange
+    buffer.
 
 Time grid
     t_k = start + k h for k = 0..n (never accumulated), with n + 1 recorded rows;
@@ -266,28 +275,160 @@ def host_callbacks():
     return _CALLBACKS
 
 
+class SimulationEnded(Exception):  # noqa: N818 (a request of the FMU, not an error)
+    """An FMI 3.0 FMU's doStep set terminateSimulation: it ends the simulation at ``time``."""
+
+    def __init__(self, time: float) -> None:
+        super().__init__(time)
+        self.time = time
+
+
+_C_TYPES3 = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool}
+
+
+def _start_value(kind: str, text: object):
+    if kind == "Boolean":
+        return str(text).strip().lower() in ("true", "1")
+    if kind == "Integer":
+        return int(text)
+    return float(text)
+
+
 class _Instance:
     """One loaded FMU, instantiated with the process's logger."""
 
     def __init__(self, name: str, model: ModelInfo, unzip_dir: str) -> None:
         from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
 
         self.name = name
         self.model = model
+        self.fmi3 = model.fmi_version == "3.0"
         self.instantiated = False
         self.status = 0
-        """The worst status a call returned: after fmi2Error only fmi2FreeInstance is
-        made, after fmi2Fatal no call at all."""
-        self.callbacks = host_callbacks()
-        self.fmu = FMU2Slave(guid=model.guid, unzipDirectory=unzip_dir,
-                             modelIdentifier=model.identifier, instanceName=name)
+        """The worst status a call returned: after an error only freeInstance is made,
+        after a fatal status no call at all."""
+        self.callbacks = None if self.fmi3 else host_callbacks()
+        slave = FMU3Slave if self.fmi3 else FMU2Slave
+        self.fmu = slave(guid=model.guid, unzipDirectory=unzip_dir,
+                         modelIdentifier=model.identifier, instanceName=name)
+        # FMI 3.0: the current values of the settable arrays, by value reference.
+        self._current: dict[int, list] = {}
 
     def instantiate(self) -> None:
         # loggingOn: pythonfmu forwards even error messages only with logging on.
-        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        if self.fmi3:
+            self.fmu.instantiate(loggingOn=True, logMessage=self._log3)
+        else:
+            self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
         self.instantiated = True
 
+    def _log3(self, _env, status, category, message) -> None:
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        _LOG_SINK[0].append(LogMessage(self.name, label,
+                                       (category or b"").decode("utf-8", "replace"),
+                                       (message or b"").decode("utf-8", "replace")))
+
+    def enter_initialization(self, start: float, stop: float) -> None:
+        if self.fmi3:
+            self.fmu.enterInitializationMode(startTime=start, stopTime=stop)
+        else:
+            self.fmu.setupExperiment(startTime=start, stopTime=stop)
+            self.fmu.enterInitializationMode()
+
+    def stepper(self) -> Callable:
+        """doStep(component, t, h, noSetFMUStatePriorToCurrentPoint) of this FMU; for
+        FMI 3.0 it raises :class:`SimulationEnded` when the FMU ends the simulation."""
+        if not self.fmi3:
+            return self.fmu.fmi2DoStep
+        from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+        flags = [fmi3Boolean(), fmi3Boolean(), fmi3Boolean()]
+        last = fmi3Float64()
+        refs = [ctypes.byref(f) for f in flags] + [ctypes.byref(last)]
+        do_step, terminate = self.fmu.fmi3DoStep, flags[1]
+
+        def step(c, t: float, h: float, no_set: int) -> None:
+            do_step(c, t, h, no_set, *refs)
+            if terminate.value:
+                raise SimulationEnded(last.value)
+
+        return step
+
+    def current(self, vr: int) -> list:
+        """FMI 3.0: the values of array (or scalar) ``vr`` as last set, or its starts."""
+        if vr not in self._current:
+            elements = sorted((v for v in self.model.variables.values() if v.vr == vr),
+                              key=lambda v: v.element)
+            self._current[vr] = [_start_value(_call_type(v.type), v.start)
+                                 if v.start is not None else 0 for v in elements]
+        return self._current[vr]
+
+    def _layout(self, names) -> tuple[list[int], list[tuple[int, int]], list[int], int]:
+        """FMI 3.0: the arrays that hold ``names`` (in order of first use), each
+        name's (array, element), its position in those arrays' values, their count."""
+        variables = self.model.variables
+        arrays: list[int] = []
+        offsets: dict[int, int] = {}
+        total = 0
+        for name in names:
+            v = variables[name]
+            if v.vr not in offsets:
+                arrays.append(v.vr)
+                offsets[v.vr] = total
+                total += v.size
+        elements = [(variables[n].vr, variables[n].element) for n in names]
+        return arrays, elements, [offsets[a] + e for a, e in elements], total
+
+    def reader(self, kind: str, names) -> tuple[Callable, object, int]:
+        """(get, vrs, nvr): ``get(component, vrs, nvr, buffer)`` puts the values of the
+        scalars ``names`` into ``buffer``, in order."""
+        if not self.fmi3:
+            return (self.getter(kind), _vr_array([self.model.variables[v].vr for v in names]),
+                    len(names))
+        arrays, _elements, positions, total = self._layout(names)
+        get = {"Real": self.fmu.fmi3GetFloat64, "Integer": self.fmu.fmi3GetInt32,
+               "Boolean": self.fmu.fmi3GetBoolean}[kind]
+        if positions == list(range(total)) and kind != "Boolean":
+            def read(c, vrs, nvr, buffer) -> None:
+                get(c, vrs, nvr, buffer, total)
+        else:
+            values = (_C_TYPES3[kind] * total)()
+
+            def read(c, vrs, nvr, buffer) -> None:
+                get(c, vrs, nvr, values, total)
+                for j, k in enumerate(positions):
+                    buffer[j] = values[k]
+        return read, _vr_array(arrays), len(arrays)
+
+    def writer(self, kind: str, names) -> tuple[Callable, object, int]:
+        """(set, vrs, nvr): ``set(component, vrs, nvr, buffer)`` sets the scalars
+        ``names`` to the values of ``buffer``, in order."""
+        if not self.fmi3:
+            return (self.setter(kind), _vr_array([self.model.variables[v].vr for v in names]),
+                    len(names))
+        arrays, elements, positions, total = self._layout(names)
+        set_ = {"Real": self.fmu.fmi3SetFloat64, "Integer": self.fmu.fmi3SetInt32,
+                "Boolean": self.fmu.fmi3SetBoolean}[kind]
+        if positions == list(range(total)) and kind != "Boolean":
+            def write(c, vrs, nvr, buffer) -> None:
+                set_(c, vrs, nvr, buffer, total)
+        else:
+            values = (_C_TYPES3[kind] * total)()
+            current = [(self.current(a), e) for a, e in elements]
+            whole = [self.current(a) for a in arrays]
+
+            def write(c, vrs, nvr, buffer) -> None:
+                for (now, e), x in zip(current, buffer):
+                    now[e] = x
+                values[:] = [x for now in whole for x in now]
+                set_(c, vrs, nvr, values, total)
+        return write, _vr_array(arrays), len(arrays)
+
     def set_values(self, values: Mapping[str, object]) -> None:
+        if self.fmi3:
+            self._set_values3(values)
+            return
         by_type: dict[str, tuple[list[int], list]] = {}
         for name, value in values.items():
             v = self.model.variables[name]
@@ -298,6 +439,21 @@ class _Instance:
                    "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}
         for kind, (vrs, vals) in by_type.items():
             setters[kind](vrs, vals)
+
+    def _set_values3(self, values: Mapping[str, object]) -> None:
+        """FMI 3.0: one set per type of every array with an element in ``values``,
+        its other elements at their start values."""
+        by_type: dict[str, list[int]] = {}
+        for name, value in values.items():
+            v = self.model.variables[name]
+            kind = _call_type(v.type)
+            self.current(v.vr)[v.element] = value
+            if v.vr not in by_type.setdefault(kind, []):
+                by_type[kind].append(v.vr)
+        setters = {"Real": self.fmu.setFloat64, "Integer": self.fmu.setInt32,
+                   "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}
+        for kind, vrs in by_type.items():
+            setters[kind](vrs, [x for vr in vrs for x in self.current(vr)])
 
     def getter(self, kind: str):
         return {"Real": self.fmu.fmi2GetReal, "Integer": self.fmu.fmi2GetInteger,
@@ -450,9 +606,7 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
             stage = "initialization failed"
             for inst in order:
                 current = inst
-                f = instances[inst].fmu
-                f.setupExperiment(startTime=exp.start, stopTime=exp.stop)
-                f.enterInitializationMode()
+                instances[inst].enter_initialization(exp.start, exp.stop)
             reads, late, copies, arrays = _resolve(plan, system, instances, n + 1)
             # Leave initialization in the exchange order, handing each component's
             # outputs on to the components it feeds while they are still initializing,
@@ -471,8 +625,7 @@ def run(system: System, progress: Callable[[int, int], None] | None = None,
             _note_status(instances, current, exc)
             raise InitializationError(_failure(instances, current, exc, log, stage)) from None
 
-        steppers = [(instances[i].fmu.fmi2DoStep, instances[i].fmu.component, i)
-                    for i in order]
+        steppers = [(instances[i].stepper(), instances[i].fmu.component, i) for i in order]
         rows, done, partial, stopped = _loop(reads, late, copies, steppers, exp.start, h, n,
                                              plan.jacobi, progress, instances, log)
         wall = _time.perf_counter() - wall0
@@ -661,16 +814,13 @@ def _resolve(plan: StepPlan, system: System, instances: Mapping[str, _Instance],
         return (ctype * n).from_buffer(wholes[kind], start * ctypes.sizeof(ctype))
 
     def resolve(r: Read) -> tuple:
-        src, model = instances[r.instance], system.models[r.instance]
+        src = instances[r.instance]
         sends = []
         for s in r.sends:
-            dst, dst_model = instances[s.dst], system.models[s.dst]
-            sends.append((dst.setter(r.type), dst.fmu.component,
-                          _vr_array([dst_model.variables[v].vr for v in s.inputs]),
-                          len(s.inputs), view(r.type, r.offset + s.start, len(s.inputs)),
-                          s.dst))
-        return (src.getter(r.type), src.fmu.component,
-                _vr_array([model.variables[v].vr for v in r.variables]), len(r.variables),
+            dst = instances[s.dst]
+            sends.append((*_on(dst, dst.writer(r.type, s.inputs)),
+                          view(r.type, r.offset + s.start, len(s.inputs)), s.dst))
+        return (*_on(src, src.reader(r.type, r.variables)),
                 view(r.type, r.offset, len(r.variables)), r.instance, sends)
 
     copies, arrays = [], []
@@ -685,6 +835,12 @@ def _resolve(plan: StepPlan, system: System, instances: Mapping[str, _Instance],
         arrays.append((np.array([j for _, j in picked]), arr))
     return ([resolve(r) for r in plan.reads], [resolve(r) for r in plan.late], copies,
             arrays)
+
+
+def _on(instance: _Instance, call: tuple[Callable, object, int]) -> tuple:
+    """(function, component, vrs, nvr) of a reader or writer of ``instance``."""
+    function, vrs, nvr = call
+    return function, instance.fmu.component, vrs, nvr
 
 
 class _ExchangeError(Exception):
@@ -757,6 +913,11 @@ def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi:
             for do_step, c, inst in steppers:  # noqa: B007
                 try:
                     do_step(c, t, h, 1)
+                except SimulationEnded as exc:
+                    end = max(exc.time, t) if math.isfinite(exc.time) else t
+                    if stopped is None or end < stopped["time"]:
+                        stopped = _stop_record(instances[inst], end, t, log,
+                                               "terminateSimulation")
                 except FMICallException as exc:
                     end = _terminated_at(instances[inst], exc, t, log[mark:])
                     if end is None:
@@ -773,7 +934,8 @@ def _loop(reads, late, copies, steppers, start: float, h: float, n: int, jacobi:
         # The loop variables src, dst and inst still name the component that failed.
         function = getattr(exc, "function", "") or ""
         if phase in ("exchange", "set"):
-            inst = dst if phase == "set" or function.startswith("fmi2Set") else src
+            setting = function.startswith(("fmi2Set", "fmi3Set"))
+            inst = dst if phase == "set" or setting else src
             what = "exchanging values failed"
         elif phase == "record":
             what = "reading the recorded outputs failed"
@@ -813,10 +975,11 @@ def _terminated_at(instance: _Instance, exc: Exception, t: float,
     return max(end, t) if math.isfinite(end) else t
 
 
-def _stop_record(instance: _Instance, end: float, t: float, log: list[LogMessage]) -> dict:
+def _stop_record(instance: _Instance, end: float, t: float, log: list[LogMessage],
+                 flag: str = "fmi2Terminated") -> dict:
     """The ``stopped_early`` entry of an FMU that ended the simulation at ``end``."""
     said = fmu_messages(log, instance.name)
     reason = (f"{instance.name} ({instance.model.model_name}) ended the simulation at "
-              f"t = {end:.6g} s (fmi2Terminated in the step from {t:.6g} s)")
+              f"t = {end:.6g} s ({flag} in the step from {t:.6g} s)")
     return {"time": end, "instance": instance.name,
             "reason": reason + (f": {said}" if said else "")}

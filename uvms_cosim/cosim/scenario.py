@@ -133,6 +133,9 @@ class VariableInfo:
     start : declared start value, if any.
     declared_type : the name of its declared type (an Enumeration's type), if any.
     items : an Enumeration's items as (name, value) pairs, in declared order.
+    element : in an FMI 3.0 FMU, the position (from 0) of this scalar in the array
+        variable ``vr`` it belongs to; 0 for a scalar variable.
+    size : in an FMI 3.0 FMU, the number of scalars of that array; 1 for a scalar.
     """
 
     name: str
@@ -144,6 +147,8 @@ class VariableInfo:
     start: Value | None = None
     declared_type: str | None = None
     items: tuple[tuple[str, int], ...] = ()
+    element: int = 0
+    size: int = 1
 
     def items_text(self) -> str:
         """An Enumeration's type and items for messages: "Valve (closed = 1, open = 2)"."""
@@ -165,6 +170,8 @@ class ModelInfo:
         model description gives no ``dependencies`` attribute, which FMI 2.0 says
         means "depends on every input".
     path : the .fmu file, when the info was read from one.
+    fmi_version : "2.0", or "3.0" (then ``guid`` is the instantiation token, and each
+        element of an array variable ``q`` is a scalar ``q[1]``, ``q[2]``, ... here).
     """
 
     model_name: str
@@ -173,6 +180,7 @@ class ModelInfo:
     variables: dict[str, VariableInfo]
     dependencies: dict[str, frozenset[str] | None] = field(default_factory=dict)
     path: Path | None = None
+    fmi_version: str = "2.0"
 
     def inputs_of(self, output: str) -> frozenset[str]:
         """The inputs that output ``output`` depends on at the same instant."""
@@ -203,12 +211,12 @@ def _unit_of(variable) -> str | None:
 
 
 def read_model_info(path: Path) -> ModelInfo:
-    """Read the model description of an FMI 2.0 co-simulation FMU.
+    """Read the model description of an FMI 2.0 or 3.0 co-simulation FMU.
 
     Raises
     ------
     ValueError
-        If the file is not a readable FMI 2.0 FMU with a co-simulation interface.
+        If the file is not a readable FMI 2.0 or 3.0 FMU with a co-simulation interface.
     """
     from fmpy import read_model_description
 
@@ -216,11 +224,13 @@ def read_model_info(path: Path) -> ModelInfo:
         md = read_model_description(str(path))
     except Exception as exc:  # fmpy raises plain Exceptions for malformed files
         raise ValueError(f"cannot read the model description of '{path}': {exc}") from None
-    if md.fmiVersion != "2.0":
-        raise ValueError(f"'{path}' is an FMI {md.fmiVersion} FMU, expected FMI 2.0")
+    if md.fmiVersion not in ("2.0", "3.0"):
+        raise ValueError(f"'{path}' is an FMI {md.fmiVersion} FMU, expected FMI 2.0 or 3.0")
     if md.coSimulation is None:
-        raise ValueError(f"'{path}' has no co-simulation interface, expected an FMI 2.0 "
-                         "co-simulation FMU")
+        raise ValueError(f"'{path}' has no co-simulation interface, expected an FMI "
+                         f"{md.fmiVersion} co-simulation FMU")
+    if md.fmiVersion == "3.0":
+        return _model_info3(md, Path(path))
     variables = {}
     for v in md.modelVariables:
         declared = getattr(v, "declaredType", None)
@@ -240,6 +250,53 @@ def read_model_info(path: Path) -> ModelInfo:
         )
     return ModelInfo(md.modelName, md.coSimulation.modelIdentifier, md.guid, variables,
                      dependencies, Path(path))
+
+
+FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+"""The FMI 3.0 types that connect and record, as the FMI 2.0 type they match."""
+
+
+def _model_info3(md, path: Path) -> ModelInfo:
+    """The model info of an FMI 3.0 FMU: its arrays as scalars ``name[k]``, so that
+    scenarios connect, set and record them as they do the vectors of FMI 2.0 FMUs."""
+    variables: dict[str, VariableInfo] = {}
+    elements_of: dict[str, list[str]] = {}
+    for v in md.modelVariables:
+        sizes = [d.start for d in v.dimensions]
+        if any(s is None for s in sizes):
+            raise ValueError(f"'{path}': {v.name} is an array whose size is a variable; "
+                             "only arrays of fixed size are supported")
+        size = math.prod(int(s) for s in sizes)
+        kind = FMI3_TYPES.get(v.type, v.type)
+        starts = v.start.split() if isinstance(v.start, str) and sizes else [v.start] * size
+        if len(sizes) > 1:  # row-major, as FMI 3.0 serializes arrays
+            names = [f"{v.name}[{','.join(map(str, idx))}]" for idx in _indices(sizes)]
+        elif sizes:
+            names = [f"{v.name}[{k}]" for k in range(1, size + 1)]
+        else:
+            names = [v.name]
+        if len(starts) != size:
+            starts = [None] * size
+        for k, (name, start) in enumerate(zip(names, starts)):
+            variables[name] = VariableInfo(name, kind, v.causality, v.variability,
+                                           int(v.valueReference), _unit_of(v), start,
+                                           element=k, size=size)
+        elements_of[v.name] = names
+    dependencies: dict[str, frozenset[str] | None] = {}
+    for unknown in md.outputs:
+        deps = unknown.dependencies
+        inputs = (None if deps is None else frozenset(
+            e for d in deps if d.causality == "input" for e in elements_of[d.name]))
+        for name in elements_of[unknown.variable.name]:
+            dependencies[name] = inputs
+    return ModelInfo(md.modelName, md.coSimulation.modelIdentifier, md.guid, variables,
+                     dependencies, path, "3.0")
+
+
+def _indices(sizes: list[int]) -> list[tuple[int, ...]]:
+    if not sizes:
+        return [()]
+    return [(k, *rest) for k in range(1, int(sizes[0]) + 1) for rest in _indices(sizes[1:])]
 
 
 def builtin_model_info(name: str) -> ModelInfo:

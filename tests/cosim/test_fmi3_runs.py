@@ -1,0 +1,114 @@
+"""The master runs FMI 3.0 FMUs: the paper runs through the FMI 3.0 builds, and a
+system that mixes FMI 2.0 and 3.0 FMUs with element-wise connections, equal the FMI
+2.0 runs."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uvms_cosim.cosim.output import read_csv
+
+REPO = Path(__file__).resolve().parents[2]
+
+pytestmark = pytest.mark.fmi
+
+
+def cli(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "uvms_cosim", *map(str, args)],
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def fmus3_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("fmus3")
+    done = cli("build", "--fmi-version", "3", "--out", out)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def _run(scenario: Path, fmu_dir: Path, out: Path, *extra: str):
+    done = cli("run", scenario, "--no-figures", "--quiet", "--fmu-dir", fmu_dir,
+               "--out", out, *extra)
+    assert done.returncode == 0, done.stderr
+    return read_csv(out / "results.csv")
+
+
+def _assert_columns_agree(a, b, tolerance: float = 1e-12) -> None:
+    t_a, cols_a, data_a = a
+    t_b, cols_b, data_b = b
+    assert np.array_equal(t_a, t_b)
+    assert cols_a == cols_b
+    for k, name in enumerate(cols_a):
+        error = np.max(np.abs(data_a[:, k] - data_b[:, k]))
+        assert error <= tolerance, f"{name}: {error}"
+
+
+@pytest.mark.parametrize("scenario", ["paper-nn.toml", "paper-pd.toml"])
+def test_paper_run_through_fmi3_fmus_equals_fmi2(scenario, fmus, fmus3_dir, tmp_path):
+    fmus2_dir = next(iter(fmus.values())).parent
+    path = REPO / "scenarios" / scenario
+    fmi2 = _run(path, fmus2_dir, tmp_path / "fmi2")
+    fmi3 = _run(path, fmus3_dir, tmp_path / "fmi3")
+    log = (tmp_path / "fmi3" / "log.txt").read_text()
+    assert "fmi3InstantiateCoSimulation: instance 'plant'" in log
+    _assert_columns_agree(fmi3, fmi2)
+
+
+MIXED = """
+name = "mixed"
+connections = [
+    ["plant.q", "ctrl.q"],
+    ["plant.dq", "ctrl.dq"],
+    ["plant.i", "ctrl.i"],
+    ["traj.q_d", "ctrl.q_d"],
+    ["traj.dq_d", "ctrl.dq_d"],
+    ["traj.ddq_d", "ctrl.ddq_d"],
+    # element by element into an FMI 3.0 array, out of order
+    ["ctrl.u_e[3]", "plant.u_e[3]"],
+    ["ctrl.u_e[1]", "plant.u_e[1]"],
+    ["ctrl.u_e[2]", "plant.u_e[2]"],
+]
+record = ["plant.q", "plant.i", "ctrl.u_e", "ctrl.V1", "traj.q_d"]
+
+[experiment]
+start = 0.0
+stop = 1.0
+step = 1e-3
+
+[components.plant]
+fmu = "{plant}"
+parameters = {{ m = [1.0, 1.0, 2.5], "q0[2]" = 0.1 }}
+
+[components.traj]
+fmu = "JointTrajectory"
+
+[components.ctrl]
+fmu = "{ctrl}"
+parameters = {{ hidden = 8 }}
+"""
+
+
+def test_mixed_fmi2_and_fmi3_system_with_element_connections(fmus, fmus3_dir, tmp_path):
+    """FMI 3.0 plant and controller, FMI 2.0 reference: the same run as all FMI 2.0,
+    with the controller's command sent element by element into the plant's array and
+    array parameters set element-wise and whole."""
+    fmus2_dir = next(iter(fmus.values())).parent
+    mixed = tmp_path / "mixed.toml"
+    mixed.write_text(MIXED.format(plant=fmus3_dir / "UvmsArm.fmu",
+                                  ctrl=fmus3_dir / "NNController.fmu"))
+    all2 = tmp_path / "all2.toml"
+    all2.write_text(MIXED.format(plant=fmus2_dir / "UvmsArm.fmu",
+                                 ctrl=fmus2_dir / "NNController.fmu"))
+    reference = _run(all2, fmus2_dir, tmp_path / "all2")
+    result = _run(mixed, fmus2_dir, tmp_path / "mixed")
+    _assert_columns_agree(result, reference)
+    # The settings took effect: the run is not the default one.
+    default = _run(REPO / "scenarios" / "paper-nn.toml", fmus2_dir, tmp_path / "nn",
+                   "--stop", "1")
+    q2 = reference[1].index("plant.q[2]")
+    assert reference[2][0, q2] == 0.1 != default[2][0, default[1].index("plant.q[2]")]
