@@ -206,9 +206,10 @@ def call_status(call: Callable, *args: Any) -> int:
     return OK
 
 
-def status_name(status: int) -> str:
-    """"fmi2Error" for 3; the number itself for an illegal status."""
-    return STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"status {status}"
+def status_name(status: int, names: Sequence[str] = STATUS_NAMES) -> str:
+    """"fmi2Error" for 3 (``names`` of FMI 3.0: "fmi3Error"); the number itself for an
+    illegal status."""
+    return names[status] if 0 <= status < len(names) else f"status {status}"
 
 
 class FmuUnderTest:
@@ -219,6 +220,10 @@ class FmuUnderTest:
     path : an .fmu file or an extracted FMU folder.
     unzip_dir : where to extract an .fmu file.
     """
+
+    REAL = "Real"
+    """The model description's name of the type that setReal sets."""
+    STATUS_NAMES = STATUS_NAMES
 
     def __init__(self, path: Path, unzip_dir: Path) -> None:
         from fmpy import extract, read_model_description
@@ -571,7 +576,7 @@ def bad_calls(fmu: FmuUnderTest) -> list[BadCall | Check]:
     else:
         cases.append(skipped("bad call: setReal on an output", "no Real output"))
     fixed = [v for v in fmu.variables
-             if v.causality == "parameter" and v.variability == "fixed" and v.type == "Real"]
+             if v.causality == "parameter" and v.variability == "fixed" and v.type == fmu.REAL]
     if fixed:
         par = fixed[0]
         cases.append(BadCall(f"bad call: setReal on fixed parameter {par.name} after "
@@ -619,25 +624,26 @@ def check_bad_call(fmu: FmuUnderTest, case: BadCall) -> Check:
         messages = [m[3] for m in log.messages[before:] if m[1] >= WARNING]
     finally:
         fmu.free(slave)
-    return _judge(case.name, status, case.accepted, messages, case.mentions)
+    return judge(case.name, status, case.accepted, messages, case.mentions,
+                 fmu.STATUS_NAMES)
 
 
-def _judge(name: str, status: int, accepted: frozenset[int], messages: list[str],
-           mentions: Sequence[str]) -> Check:
+def judge(name: str, status: int, accepted: frozenset[int], messages: list[str],
+          mentions: Sequence[str], names: Sequence[str] = STATUS_NAMES) -> Check:
     """Pass when the status is accepted and a message mentions one of ``mentions``."""
     wanted = " or ".join(repr(m) for m in mentions)
     if status not in accepted:
-        why = f"returned {status_name(status)}"
+        why = f"returned {status_name(status, names)}"
         if messages:
             why += f" (logged: {messages[-1]})"
         return failed(name, why)
     naming = [m for m in messages if any(w.lower() in m.lower() for w in mentions)]
     if not naming:
         if messages:
-            return failed(name, f"returned {status_name(status)} but no message names "
+            return failed(name, f"returned {status_name(status, names)} but no message names "
                                 f"{wanted}; logged: {messages[-1]}")
-        return failed(name, f"returned {status_name(status)} but logged no message")
-    return passed(name, f"{status_name(status)}: {naming[-1]}")
+        return failed(name, f"returned {status_name(status, names)} but logged no message")
+    return passed(name, f"{status_name(status, names)}: {naming[-1]}")
 
 
 def check_wrong_guid(fmu: FmuUnderTest) -> Check:
@@ -673,9 +679,18 @@ def plan(fmu: FmuUnderTest) -> list[tuple[str, str, Callable[[], Check]]]:
         ("state: get/set", STANDARD, lambda: check_state(fmu)),
         ("state: serialize", STANDARD, lambda: check_serialized_state(fmu)),
         ("reset", STANDARD, lambda: check_reset(fmu)),
-        ("declarations", CONTRACT, lambda: check_declarations(fmu)),
-        ("bad call: wrong GUID", CONTRACT, lambda: check_wrong_guid(fmu)),
     ]
+    if isinstance(fmu, Fmu3UnderTest):
+        steps += [
+            ("several instances", STANDARD, lambda: check_instances(fmu)),
+            ("declarations", CONTRACT, lambda: check_declarations3(fmu)),
+            ("bad call: wrong instantiation token", CONTRACT, lambda: check_wrong_token(fmu)),
+        ]
+    else:
+        steps += [
+            ("declarations", CONTRACT, lambda: check_declarations(fmu)),
+            ("bad call: wrong GUID", CONTRACT, lambda: check_wrong_guid(fmu)),
+        ]
     for case in bad_calls(fmu):
         if isinstance(case, Check):
             steps.append((case.name, CONTRACT, lambda c=case: c))
@@ -705,7 +720,7 @@ def iter_checks(path: Path, on_start: Callable[[str, str], None] = lambda name, 
     with tempfile.TemporaryDirectory(prefix="uvms_validate_") as tmp:
         on_start("load", STANDARD)
         try:
-            fmu = FmuUnderTest(path, Path(tmp))
+            fmu = open_fmu(path, Path(tmp))
         except Exception as exc:  # noqa: BLE001 - an unreadable FMU is one problem
             yield failed("load", f"cannot load the FMU: {' '.join(str(exc).split())}")
             return
@@ -715,6 +730,317 @@ def iter_checks(path: Path, on_start: Callable[[str, str], None] = lambda name, 
             check = _guarded(name, run)
             check.kind = kind
             yield check
+
+
+# --------------------------------------------------------------------------- FMI 3.0
+class Log3:
+    """The logMessage callback of an FMI 3.0 instance; records like :class:`Log`."""
+
+    def __init__(self, name: str = "") -> None:
+        self.name = name
+        self.messages: list[tuple[str, int, str, str]] = []
+
+    def callback(self, _env, status, category, message) -> None:
+        def text(raw: bytes | None) -> str:
+            return (raw or b"").decode("utf-8", errors="replace")
+
+        self.messages.append((self.name, status, text(category), text(message)))
+
+    @property
+    def texts(self) -> list[str]:
+        return [m[3] for m in self.messages]
+
+
+class Slave3:
+    """An fmpy ``FMU3Slave`` with the calls of ``FMU2Slave`` that the checks make.
+
+    ``setReal(vrs, values)`` and the other setters take either every scalar value of
+    the variables ``vrs`` (the elements of their arrays in order) or one value per
+    variable, which fills its whole array; the getters return every scalar value.
+    fmi3EnterInitializationMode takes the start time ``setupExperiment`` was given.
+    """
+
+    def __init__(self, slave: Any, sizes: dict[int, int]) -> None:
+        self.slave = slave
+        self.sizes = sizes
+        self.start_time = 0.0
+
+    def _values(self, vrs: Sequence[int], values: Sequence) -> list:
+        sizes = [self.sizes.get(vr, 1) for vr in vrs]
+        if len(values) == len(vrs) and len(values) != sum(sizes):
+            return [x for x, n in zip(values, sizes) for _ in range(n)]
+        return list(values)
+
+    def _count(self, vrs: Sequence[int]) -> int:
+        return sum(self.sizes.get(vr, 1) for vr in vrs)
+
+    def setupExperiment(self, startTime: float = 0.0) -> None:
+        self.start_time = startTime
+
+    def enterInitializationMode(self) -> None:
+        self.slave.enterInitializationMode(startTime=self.start_time)
+
+    def exitInitializationMode(self) -> None:
+        self.slave.exitInitializationMode()
+
+    def doStep(self, currentCommunicationPoint: float, communicationStepSize: float) -> None:
+        self.slave.doStep(currentCommunicationPoint, communicationStepSize)
+
+    def setReal(self, vrs, values) -> None:
+        self.slave.setFloat64(list(vrs), self._values(vrs, values))
+
+    def setInteger(self, vrs, values) -> None:
+        self.slave.setInt32(list(vrs), self._values(vrs, values))
+
+    def setBoolean(self, vrs, values) -> None:
+        self.slave.setBoolean(list(vrs), self._values(vrs, values))
+
+    def getReal(self, vrs) -> list[float]:
+        return self.slave.getFloat64(list(vrs), nValues=self._count(vrs))
+
+    def getInteger(self, vrs) -> list[int]:
+        return self.slave.getInt32(list(vrs), nValues=self._count(vrs))
+
+    def getBoolean(self, vrs) -> list[bool]:
+        return self.slave.getBoolean(list(vrs), nValues=self._count(vrs))
+
+    def getFMUstate(self):
+        return self.slave.getFMUState()
+
+    def setFMUstate(self, state) -> None:
+        self.slave.setFMUState(state)
+
+    def freeFMUstate(self, state) -> None:
+        self.slave.freeFMUState(state)
+
+    def serializeFMUstate(self, state) -> bytes:
+        return self.slave.serializeFMUState(state)
+
+    def deSerializeFMUstate(self, blob: bytes):
+        return self.slave.deserializeFMUState(blob)
+
+    def reset(self) -> None:
+        self.slave.reset()
+
+    def terminate(self) -> None:
+        self.slave.terminate()
+
+    def freeInstance(self) -> None:
+        self.slave.freeInstance()
+
+
+_TYPES3 = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+"""The FMI 3.0 types the checks drive, as the FMI 2.0 type of their calls."""
+
+
+class Fmu3UnderTest(FmuUnderTest):
+    """An extracted FMI 3.0 FMU, driven through :class:`Slave3` by the same checks.
+
+    Its variables are fmpy's (of types Float64, Int32 and Boolean); ``elements`` names
+    every scalar of an array ``q`` as ``q[k]``.
+    """
+
+    REAL = "Float64"
+    STATUS_NAMES = tuple(s.replace("fmi2", "fmi3") for s in STATUS_NAMES)
+
+    def __init__(self, path: Path, unzip_dir: Path) -> None:
+        super().__init__(path, unzip_dir)
+        self.sizes: dict[int, int] = {}
+        self.elements: dict[str, tuple[Any, int]] = {}
+        for v in self.variables:
+            size = math.prod(int(d.start) for d in v.dimensions) if v.dimensions else 1
+            self.sizes[v.valueReference] = size
+            names = [f"{v.name}[{k}]" for k in range(1, size + 1)] if v.dimensions else [v.name]
+            for k, element in enumerate(names):
+                self.elements[element] = (v, k)
+
+        def where(causality: str, types: tuple[str, ...]) -> list:
+            return [v for v in self.variables if v.causality == causality and v.type in types]
+
+        self.real_inputs = where("input", ("Float64",))
+        self.real_outputs = where("output", ("Float64",))
+        self.outputs = where("output", tuple(_TYPES3))
+
+    def instantiate(self, name: str = "validate", guid: str | None = None) -> tuple[Any, Log]:
+        """A new instance through fmpy's FMU3Slave, with a recording logger."""
+        from fmpy.fmi3 import FMU3Slave
+
+        log = Log3(name)
+        slave = FMU3Slave(guid=guid or self.md.guid, unzipDirectory=str(self.folder),
+                          modelIdentifier=self.identifier, instanceName=name)
+        try:
+            slave.instantiate(loggingOn=True, logMessage=log.callback)
+        except Exception:
+            slave.freeLibrary()
+            raise
+        slave.validate_log = log  # keeps the callback alive as long as the instance
+        return Slave3(slave, self.sizes), log
+
+    def set_values(self, slave: Any, values: dict[str, float | int | bool]) -> None:
+        """Set scalars by name (``q[2]`` is element 2 of array ``q``): one set of each
+        array touched, its other elements at their start values."""
+        arrays: dict[int, tuple[Any, list]] = {}
+        for name, value in values.items():
+            v, k = self.elements[name]
+            if v.valueReference not in arrays:
+                arrays[v.valueReference] = (v, _starts(v, self.sizes[v.valueReference]))
+            arrays[v.valueReference][1][k] = value
+        for vr, (v, current) in arrays.items():
+            setter = {"Float64": slave.setReal, "Int32": slave.setInteger,
+                      "Boolean": slave.setBoolean}[v.type]
+            setter([vr], current)
+
+    def inputs_at(self, t: float) -> list[float]:
+        """Every scalar of the Float64 inputs at t, as for FMI 2.0 (reference inputs of
+        a built-in FMU by element name, otherwise 0.1, 0.2, ...)."""
+        names = [e for v in self.real_inputs for e in self._element_names(v)]
+        if self._input_table is not None:
+            from .reference import inputs_at
+
+            table_names, rows = self._input_table
+            values = dict(zip(table_names, inputs_at(rows, t)))
+            return [values[n] for n in names]
+        return [0.1 * (k + 1) for k in range(len(names))]
+
+    def _element_names(self, v: Any) -> list[str]:
+        return [n for n, (w, _) in self.elements.items() if w is v]
+
+    def read_outputs(self, slave: Any) -> list[float]:
+        row: list[float] = []
+        for type_, getter in (("Float64", slave.getReal), ("Int32", slave.getInteger),
+                              ("Boolean", slave.getBoolean)):
+            vrs = [v.valueReference for v in self.outputs if v.type == type_]
+            if vrs:
+                row += [float(x) for x in getter(vrs)]
+        return row
+
+    @property
+    def output_names(self) -> list[str]:
+        return [e for t in _TYPES3 for v in self.outputs if v.type == t
+                for e in self._element_names(v)]
+
+
+def _starts(v: Any, size: int) -> list:
+    """The start values of an FMI 3.0 variable, typed, one per element."""
+    texts = str(v.start).split() if v.start is not None else ["0"] * size
+    typed = {"Float64": float, "Int32": int,
+             "Boolean": lambda s: s.lower() in ("true", "1")}[v.type]
+    return [typed(s) for s in texts]
+
+
+def open_fmu(path: Path, unzip_dir: Path) -> FmuUnderTest:
+    """The FMU under test: :class:`Fmu3UnderTest` for an FMI 3.0 FMU."""
+    from fmpy import read_model_description
+
+    version = read_model_description(str(path)).fmiVersion
+    return (Fmu3UnderTest if version == "3.0" else FmuUnderTest)(path, unzip_dir)
+
+
+def declaration_mismatches3(md: Any, component: Any) -> list[str]:
+    """Differences between an FMI 3.0 model description and ``arrays.fmi3_variables``
+    of a declared Component: order, value reference, type, causality, variability,
+    unit, description, dimension and start values; one line each."""
+    from .arrays import fmi3_variables
+
+    got, want = list(md.modelVariables), list(fmi3_variables(component))
+    if [v.name for v in got] != [a.name for a in want]:
+        return [f"variables are not the declared ones in order: found "
+                f"{[v.name for v in got]}, declared {[a.name for a in want]}"]
+    problems = []
+    for k, (g, a) in enumerate(zip(got, want)):
+        dims = [int(d.start) for d in g.dimensions]
+        found = {"valueReference": g.valueReference, "type": g.type,
+                 "causality": g.causality, "variability": g.variability,
+                 "unit": g.unit or "", "description": g.description or "",
+                 "dimensions": dims}
+        declared = {"valueReference": k, "type": a.fmi3_type, "causality": a.causality,
+                    "variability": a.variability, "unit": a.unit,
+                    "description": a.description,
+                    "dimensions": [] if a.dimension is None else [a.dimension]}
+        for key in found:
+            if found[key] != declared[key]:
+                problems.append(f"{a.name}: {key} is {found[key]!r}, declared {declared[key]!r}")
+        if a.start is None:
+            if g.start is not None:
+                problems.append(f"{a.name}: start {g.start!r}, declared none")
+            continue
+        starts = list(a.start) if a.dimension is not None else [a.start]
+        try:
+            values = _starts(g, len(starts))
+        except (KeyError, ValueError):
+            values = None
+        if values != starts or [type(x) for x in values] != [type(x) for x in starts]:
+            problems.append(f"{a.name}: start is {g.start!r}, declared {a.start!r}")
+    return problems
+
+
+def check_declarations3(fmu: Fmu3UnderTest) -> Check:
+    """The FMI 3.0 model description's variables against the declared arrays."""
+    name = "declarations"
+    if fmu.component is None:
+        return skipped(name, f"not a uvms-cosim FMU (generationTool "
+                             f"{fmu.md.generationTool!r}): no declaration table")
+    problems = declaration_mismatches3(fmu.md, fmu.component)
+    if problems:
+        return failed(name, problems)
+    return passed(name, f"{len(fmu.variables)} variables as declared")
+
+
+def check_wrong_token(fmu: Fmu3UnderTest) -> Check:
+    """fmi3InstantiateCoSimulation with a token that is not the FMU's must return NULL
+    and say so."""
+    from fmpy.fmi3 import FMU3Slave
+
+    name = "bad call: wrong instantiation token"
+    wrong = "00000000-0000-0000-0000-000000000000"
+    log = Log3("validate")
+    slave = FMU3Slave(guid=wrong, unzipDirectory=str(fmu.folder),
+                      modelIdentifier=fmu.identifier, instanceName="validate")
+    try:
+        slave.instantiate(loggingOn=True, logMessage=log.callback)
+    except Exception:  # noqa: BLE001 - fmpy raises a plain Exception for NULL
+        slave.freeLibrary()
+        messages = [m[3] for m in log.messages if m[1] >= WARNING]
+        naming = [m for m in messages if "instantiationtoken" in m.lower()]
+        if not naming:
+            return failed(name, "fmi3InstantiateCoSimulation returned NULL but logged no "
+                                "message naming the instantiationToken"
+                                + (f"; logged: {messages[-1]}" if messages else ""))
+        return passed(name, f"NULL: {naming[-1]}")
+    slave.freeInstance()
+    slave.freeLibrary()
+    return failed(name, "fmi3InstantiateCoSimulation returned an instance for a wrong "
+                        "instantiation token")
+
+
+def check_instances(fmu: FmuUnderTest) -> Check:
+    """Two instances stepped in turn in one process run as each alone, bit for bit."""
+    name = "several instances"
+    parameters = fmu.exercise_parameters
+    alone, _ = fmu.instantiate("alone")
+    try:
+        fmu.initialize(alone, parameters)
+        expected = fmu.run(alone, 0, COMPARE_STEPS)
+        alone.terminate()
+    finally:
+        fmu.free(alone)
+    first, _ = fmu.instantiate("first")
+    second, _ = fmu.instantiate("second")
+    try:
+        fmu.initialize(first, parameters)
+        fmu.initialize(second, {})
+        got = []
+        for k in range(COMPARE_STEPS):
+            got += fmu.run(first, k, k + 1)[:1]
+            fmu.run(second, k, k + 1)
+        got.append(fmu.read_outputs(first))
+    finally:
+        fmu.free(first)
+        fmu.free(second)
+    difference = first_difference(fmu.output_names, got, expected)
+    if difference:
+        return failed(name, f"beside a second instance the outputs differ: {difference}")
+    return passed(name, f"{COMPARE_STEPS} steps beside a second instance identical")
 
 
 # --------------------------------------------------------------------------- processes

@@ -155,7 +155,8 @@ typedef enum {
 } state_t;
 
 static const char *const STATE_NAMES[N_STATES] = {
-    "Instantiated", "Initialization Mode", "Step Mode", "Terminated", "Error"};
+    "Instantiated", "Initialization Mode", "Step Mode (after initialization)", "Terminated",
+    "Error"};
 
 #define S(state) (1u << (state))
 #define ANY_STATE (S(N_STATES) - 1u)

@@ -1,0 +1,219 @@
+"""What the FMI 3.0 guard fixes in pythonfmu3 0.3.4, each shown on pythonfmu3's bare
+binary and on the guarded FMU, and ``uvms-cosim validate`` on both."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.fmi
+
+_BUILD3 = ("import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
+           "build_fmus(Path(sys.argv[1]), sys.argv[3:], guard=sys.argv[2] == '1', "
+           "fmi_version=3)")
+
+
+def _build(out: Path, guard: bool, *names: str) -> Path:
+    subprocess.run([sys.executable, "-c", _BUILD3, str(out), "1" if guard else "0", *names],
+                   check=True, capture_output=True, timeout=600)
+    return out
+
+
+@pytest.fixture(scope="module")
+def guarded(tmp_path_factory) -> Path:
+    return _build(tmp_path_factory.mktemp("guarded3"), True, "JointTrajectory",
+                  "PDController")
+
+
+@pytest.fixture(scope="module")
+def bare(tmp_path_factory) -> Path:
+    return _build(tmp_path_factory.mktemp("bare3"), False, "JointTrajectory", "PDController")
+
+
+def _child(code: str, fmu: Path) -> subprocess.CompletedProcess:
+    """Run ``code`` with ``fmu`` (unzipped to ``folder``) in a fresh interpreter: a bare
+    pythonfmu3 FMU may take its host down."""
+    folder = fmu.parent / f"{fmu.stem}-unzipped"
+    if not folder.is_dir():
+        with zipfile.ZipFile(fmu) as zf:
+            zf.extractall(folder)
+    prelude = (
+        "import ctypes, sys\n"
+        "from fmpy import read_model_description\n"
+        "from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64\n"
+        f"folder = {str(folder)!r}\n"
+        "md = read_model_description(folder)\n"
+        "vr = {v.name: v.valueReference for v in md.modelVariables}\n"
+        "log = []\n"
+        "slave = FMU3Slave(guid=md.guid, unzipDirectory=folder, "
+        "modelIdentifier=md.coSimulation.modelIdentifier, instanceName='t')\n"
+        "slave.instantiate(loggingOn=True, logMessage=lambda e, s, c, m: "
+        "log.append(m.decode()))\n")
+    return subprocess.run([sys.executable, "-c", prelude + code], capture_output=True,
+                          text=True, timeout=120)
+
+
+_DO_STEP_FLAGS = """
+slave.enterInitializationMode(startTime=0.0)
+slave.exitInitializationMode()
+flags = [fmi3Boolean(True), fmi3Boolean(False), fmi3Boolean(True)]
+last = fmi3Float64(-1.0)
+slave.fmi3DoStep(slave.component, 0.0, 0.01, fmi3Boolean(True), ctypes.byref(flags[0]),
+                 ctypes.byref(flags[1]), ctypes.byref(flags[2]), ctypes.byref(last))
+print(flags[0].value, flags[2].value, last.value)
+"""
+
+
+def test_do_step_sets_event_and_early_return_flags(bare, guarded):
+    """pythonfmu3 leaves eventHandlingNeeded and earlyReturn as the host left them."""
+    done = _child(_DO_STEP_FLAGS, bare / "JointTrajectory.fmu")
+    assert done.stdout.split() == ["True", "True", "0.01"], done.stderr
+    done = _child(_DO_STEP_FLAGS, guarded / "JointTrajectory.fmu")
+    assert done.stdout.split() == ["False", "False", "0.01"], done.stderr
+
+
+_START_TIME = """
+try:
+    slave.enterInitializationMode(startTime=1.0)
+    print(slave.getFloat64([vr['q_d']], nValues=3)[1])
+except Exception as exc:
+    print('refused', type(exc).__name__)
+print(log[-1] if log else '')
+"""
+
+
+def test_start_time_other_than_zero_is_refused_rather_than_dropped(bare, guarded):
+    """pythonfmu3 does not pass the start time on: the bare FMU's reference at t = 1 s
+    is the one of t = 0 (amplitude 1, phase pi/2 for joint 2: cos(0) = 1)."""
+    done = _child(_START_TIME, bare / "JointTrajectory.fmu")
+    assert done.stdout.splitlines()[0] == "1.0", done.stderr
+    done = _child(_START_TIME, guarded / "JointTrajectory.fmu")
+    assert done.stdout.splitlines() == [
+        "refused FMICallException",
+        "fmi3EnterInitializationMode: startTime 1: this FMU starts at 0 s only"], done.stderr
+
+
+_AFTER_FAILURE = """
+slave.enterInitializationMode(startTime=0.0)
+slave.setFloat64([vr['u_max']], [-1.0])
+try:
+    slave.exitInitializationMode()
+except Exception as exc:
+    print('failed', exc.status)
+try:
+    slave.getFloat64([vr['u_e']], nValues=3)
+except Exception as exc:
+    print('refused', exc.status)
+print(log[-1])
+slave.reset()
+slave.enterInitializationMode(startTime=0.0)
+slave.exitInitializationMode()
+print(slave.getFloat64([vr['u_e']], nValues=3))
+slave.freeInstance()
+print('freed')
+"""
+
+
+def test_failed_model_is_an_error_then_only_reset_or_free(guarded):
+    done = _child(_AFTER_FAILURE, guarded / "PDController.fmu")
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert lines[0] == "failed 3"  # fmi3Error, where pythonfmu3 says fmi3Fatal
+    assert lines[1] == "refused 3"
+    assert lines[2] == ("fmi3GetFloat64: the Python model of instance 't' failed earlier, "
+                        "so only fmi3Reset and fmi3FreeInstance are possible")
+    assert lines[3:] == ["[0.0, 0.0, 0.0]", "freed"]
+
+
+def test_bare_model_failure_is_fatal(bare):
+    done = _child(_AFTER_FAILURE.split("try:\n    slave.getFloat64")[0],
+                  bare / "PDController.fmu")
+    assert done.stdout.splitlines()[0] == "failed 4", done.stderr
+
+
+def _validate(fmu: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "uvms_cosim", "validate", str(fmu)],
+                          capture_output=True, text=True, timeout=600)
+
+
+def _results(stdout: str) -> dict[str, str]:
+    out = {}
+    for line in stdout.splitlines():
+        parts = line.split()
+        for result in ("passed", "failed", "skipped"):
+            if f" {result} " in f" {line} " and parts:
+                name = line.split(f" {result} ")[0].strip()
+                out[name] = result
+    return out
+
+
+def test_validate_passes_the_guarded_fmi3_fmu(guarded):
+    done = _validate(guarded / "PDController.fmu")
+    assert done.returncode == 0, done.stdout
+    results = _results(done.stdout)
+    for name in ("fmpy validate", "state: get/set", "state: serialize", "reset",
+                 "several instances", "declarations", "bad call: wrong instantiation token",
+                 "bad call: doStep before initialization", "bad call: NaN input q",
+                 "bad call: setReal on output u_e", "invalid parameter u_max = -1"):
+        assert results[name] == "passed", name
+
+
+def test_validate_finds_what_bare_pythonfmu3_accepts(bare):
+    done = _validate(bare / "PDController.fmu")
+    results = _results(done.stdout)
+    failed = sorted(name for name, result in results.items() if result == "failed")
+    assert failed == ["bad call: NaN input q", "bad call: NaN parameter lambda1",
+                      "bad call: communication point ahead of time", "bad call: inf input q",
+                      "bad call: negative step", "bad call: wrong instantiation token",
+                      "bad call: zero step"]
+    assert done.returncode == len(failed)
+
+
+def test_pythonfmu3_array_setter_fails_with_numpy_2_4():
+    """pythonfmu3's own array setter calls numpy.reshape(newshape=...); our slaves
+    never use it."""
+    import numpy as np
+    from pythonfmu3 import Dimension, Float64, Fmi3Causality, Fmi3Slave
+
+    from uvms_cosim.fmi.slave3 import PlantSlave3
+
+    class Plain(Fmi3Slave):
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.x = np.zeros(3)
+            self.register_variable(Float64("x", causality=Fmi3Causality.input,
+                                           start=[0.0, 0.0, 0.0],
+                                           dimensions=[Dimension(start="3")]))
+
+        def do_step(self, current_time, step_size):
+            return True
+
+    if tuple(int(p) for p in np.__version__.split(".")[:2]) >= (2, 4):
+        with pytest.raises(TypeError, match="newshape"):
+            Plain(instance_name="plain").set_float64([0], [1.0, 2.0, 3.0])
+    plant = PlantSlave3(instance_name="plant")
+    plant.set_float64([0], [1.0, 2.0, 3.0])
+    assert plant.get_float64([0]) == [1.0, 2.0, 3.0]
+    with pytest.raises(ValueError, match="plant: 3 values expected for these variables, "
+                                         "got 2"):
+        plant.set_float64([0], [1.0, 2.0])
+    with pytest.raises(TypeError, match="plant: cannot set the independent variable time"):
+        plant.set_float64([len(plant.arrays) - 1], [1.0])
+
+
+def test_exported_functions_are_fmi3_only(guarded):
+    with zipfile.ZipFile(guarded / "PDController.fmu") as zf:
+        library = zf.read("binaries/x86_64-linux/PDController.so")
+    path = guarded / "guard.so"
+    path.write_bytes(library)
+    symbols = subprocess.run(["nm", "-D", "--defined-only", str(path)], capture_output=True,
+                             text=True, check=True).stdout.split("\n")
+    names = {line.split()[-1] for line in symbols if line.strip()}
+    functions = {n for n in names if not n.startswith("_")}
+    assert functions and all(n.startswith("fmi3") for n in functions), functions
+    assert {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3GetFloat64"} <= functions
+    assert len(functions) == 75  # every function of fmi3Functions.h
