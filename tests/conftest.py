@@ -36,6 +36,22 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
     return build_in_child(tmp_path_factory.mktemp("fmus"))
 
 
+_BUILD3 = ("import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
+           "build_fmus(Path(sys.argv[1]), fmi_version=3)")
+
+
+@pytest.fixture(scope="session")
+def fmus3(tmp_path_factory) -> dict[str, Path]:
+    """Every FMU built for FMI 3.0 (``uvms-cosim build --fmi-version 3``), once per
+    session, in a child process (see :func:`build_in_child`)."""
+    from uvms_cosim.fmi.declarations import COMPONENTS
+
+    out = tmp_path_factory.mktemp("fmus3")
+    subprocess.run([sys.executable, "-c", _BUILD3, str(out)], check=True,
+                   capture_output=True, timeout=900)
+    return {name: out / f"{name}.fmu" for name in COMPONENTS}
+
+
 @pytest.fixture(scope="session")
 def tank_fmu(tmp_path_factory) -> Path:
     """tests/c_fmu/Tank.c compiled into an FMU: a third-party FMU, independent of

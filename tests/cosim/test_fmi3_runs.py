@@ -24,11 +24,8 @@ def cli(*args) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def fmus3_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fmus3")
-    done = cli("build", "--fmi-version", "3", "--out", out)
-    assert done.returncode == 0, done.stderr
-    return out
+def fmus3_dir(fmus3) -> Path:
+    return next(iter(fmus3.values())).parent
 
 
 def _run(scenario: Path, fmu_dir: Path, out: Path, *extra: str):

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -16,18 +14,6 @@ from uvms_cosim.fmi.declarations import COMPONENTS, Component, Variable
 from uvms_cosim.fmi.model_description import base_units
 
 pytestmark = pytest.mark.fmi
-
-_BUILD3 = ("import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
-           "build_fmus(Path(sys.argv[1]), fmi_version=3)")
-
-
-@pytest.fixture(scope="module")
-def fmus3(tmp_path_factory) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("fmus3")
-    subprocess.run([sys.executable, "-c", _BUILD3, str(out)], check=True,
-                   capture_output=True, timeout=600)
-    return {name: out / f"{name}.fmu" for name in COMPONENTS}
-
 
 def _model_description(fmu: Path) -> ET.Element:
     with zipfile.ZipFile(fmu) as zf:

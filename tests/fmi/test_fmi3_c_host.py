@@ -37,8 +37,14 @@ def _unzipped(out: Path, names: list[str], guard: bool) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="module")
-def fmu3_dirs(tmp_path_factory) -> dict[str, Path]:
-    return _unzipped(tmp_path_factory.mktemp("fmus3"), ["UvmsArm", "PDController"], True)
+def fmu3_dirs(fmus3, tmp_path_factory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("unzipped3")
+    folders = {}
+    for name in ("UvmsArm", "PDController"):
+        with zipfile.ZipFile(fmus3[name]) as zf:
+            zf.extractall(out / name)
+        folders[name] = out / name
+    return folders
 
 
 @pytest.fixture(scope="module")

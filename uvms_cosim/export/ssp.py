@@ -23,6 +23,10 @@ An Enumeration variable is an ``ssc:Enumeration`` connector naming its type, whi
 ``ssv:Enumeration`` holding the item's name. (OspSystemStructure.xml has no
 enumeration type: there the value is an Integer.)
 
+FMI 3.0 FMUs are refused, with one line naming the component: both files are written
+for OSP libcosim, which runs FMI 1.0 and 2.0 FMUs only (build the FMI 2.0 variants
+with ``uvms-cosim build``).
+
 What SSP cannot say is left out: the scenario's ``record`` list (only as connectors)
 and its communication algorithm. libcosim's fixed-step algorithm exchanges values
 like the master's ``jacobi`` algorithm, whatever the scenario says (see
@@ -47,6 +51,7 @@ from .. import __version__
 from ..cosim.output import ZIP_COMMENT
 from ..cosim.scenario import (
     ModelInfo,
+    ScenarioError,
     System,
     Value,
     VariableInfo,
@@ -75,7 +80,8 @@ SSD_NAME = "SystemStructure.ssd"
 OSP_NAME = "OspSystemStructure.xml"
 
 __all__ = ["NS", "Connector", "connectors", "enumerations", "export", "fmpy_parameter_set",
-           "load_system", "osp_system_structure", "resource_names", "system_structure",
+           "load_system", "osp_system_structure", "refuse_fmi3", "resource_names",
+           "system_structure",
            "unit_definitions", "value_text", "write_osp", "write_ssp"]
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -468,7 +474,24 @@ def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
         For any problem with the scenario, its FMUs or an override.
     """
     system = load_system(scenario_file, list(overrides), fmu_dir, stop, step)
+    refuse_fmi3(system)
     return write_osp(system, out) if osp else write_ssp(system, out)
+
+
+def refuse_fmi3(system: System) -> None:
+    """Refuse a system with an FMI 3.0 component, which libcosim cannot run.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the first FMI 3.0 component.
+    """
+    for inst, model in system.models.items():
+        if model.fmi_version == "3.0":
+            raise ScenarioError(system.scenario.file, f"components.{inst}.fmu",
+                                f"{model.path} is an FMI 3.0 FMU, and export-ssp writes for "
+                                "OSP libcosim, which runs FMI 1.0 and 2.0 FMUs only; use the "
+                                "FMI 2.0 build ('uvms-cosim build')")
 
 
 def fmpy_parameter_set(ssp_file: str | Path):

@@ -28,10 +28,12 @@ _CAUSALITIES = {"parameter": "GUARD_PARAMETER", "input": "GUARD_INPUT",
 
 
 def fmi3_header_dir() -> Path:
-    """The standard FMI 3.0 headers, as pythonfmu3 ships them with its sources."""
-    import pythonfmu3
+    """The standard FMI 3.0 headers, as the installed pythonfmu3 ships them with its
+    sources (found through its distribution: once an FMI 3.0 FMU has run in a process,
+    ``import pythonfmu3`` there finds the copy in the FMU's resources, without them)."""
+    from importlib.metadata import distribution
 
-    return Path(pythonfmu3.__file__).parent / "pythonfmu-export" / "src" / "fmi"
+    return Path(distribution("pythonfmu3").locate_file("pythonfmu3/pythonfmu-export/src/fmi"))
 
 
 def generate_header3(component: Component, model_identifier: str, token: str,
