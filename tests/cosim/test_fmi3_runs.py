@@ -109,3 +109,16 @@ def test_mixed_fmi2_and_fmi3_system_with_element_connections(fmus, fmus3_dir, tm
                    "--stop", "1")
     q2 = reference[1].index("plant.q[2]")
     assert reference[2][0, q2] == 0.1 != default[2][0, default[1].index("plant.q[2]")]
+
+
+def test_missing_fmu_in_a_folder_of_fmi3_builds_is_built_for_fmi3(fmus3, tmp_path):
+    folder = tmp_path / "fmus3"
+    folder.mkdir()
+    for name in ("UvmsArm", "JointTrajectory", "PDController"):
+        (folder / f"{name}.fmu").write_bytes(fmus3[name].read_bytes())
+    done = cli("run", REPO / "scenarios" / "paper-nn.toml", "--no-figures", "--quiet",
+               "--fmu-dir", folder, "--out", tmp_path / "out", "--stop", "0.01")
+    assert done.returncode == 0, done.stderr
+    assert f"building NNController for FMI 3.0 into {folder}" in done.stderr
+    log = (tmp_path / "out" / "log.txt").read_text()
+    assert "fmi3InstantiateCoSimulation: instance 'ctrl'" in log

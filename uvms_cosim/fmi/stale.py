@@ -38,6 +38,17 @@ def stale_reason(name: str, fmu: Path) -> str | None:
     return None
 
 
+def folder_fmi_version(fmu_dir: Path) -> int:
+    """3 when every built-in FMU in ``fmu_dir`` that records its build is an FMI 3.0
+    build (and there is one), else 2: the version to build a missing one for."""
+    versions = set()
+    for path in sorted(Path(fmu_dir).glob("*.fmu")):
+        record = recorded_build(path)
+        if record is not None and record.get("model") == path.stem:
+            versions.add(record["options"].get("fmi_version", 2))
+    return 3 if versions == {3} else 2
+
+
 def check_fmu_dir(fmu_dir: Path, *, must_exist: bool = True,
                   option: str = "--fmu-dir") -> None:
     """Refuse a folder of FMUs that is a file, or (``must_exist``) that does not exist.
@@ -68,8 +79,9 @@ def ensure_fmus(names: Iterable[str], fmu_dir: Path, *, rebuild: bool = True,
                 say: Callable[[str], None] | None = None) -> list[Path]:
     """The files of the built-in FMUs ``names`` in ``fmu_dir``, built or rebuilt as needed.
 
-    Missing FMUs are built; stale ones are rebuilt with the options they were built
-    with, each case said in one line. With ``rebuild=False`` a stale FMU is an error.
+    Missing FMUs are built (for FMI 3.0 when the folder's other built-in FMUs are FMI
+    3.0 builds); stale ones are rebuilt with the options they were built with, each
+    case said in one line. With ``rebuild=False`` a stale FMU is an error.
 
     Raises
     ------
@@ -94,9 +106,11 @@ def ensure_fmus(names: Iterable[str], fmu_dir: Path, *, rebuild: bool = True,
                           f"them with 'uvms-cosim build --out {fmu_dir}', or leave out "
                           "--no-rebuild")
     if missing:
-        say(f"building {', '.join(missing)} into {fmu_dir}")
+        version = folder_fmi_version(fmu_dir)
+        said = " for FMI 3.0" if version == 3 else ""
+        say(f"building {', '.join(missing)}{said} into {fmu_dir}")
         fmu_dir.mkdir(parents=True, exist_ok=True)
-        build_fmus(fmu_dir, missing)
+        build_fmus(fmu_dir, missing, fmi_version=version)
     groups: dict[str, tuple[dict, list[str]]] = {}
     for name in stale:
         record = recorded_build(fmu_dir / f"{name}.fmu")
