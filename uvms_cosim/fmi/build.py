@@ -274,7 +274,7 @@ def _build_fmu3(name: str, out_dir: Path, *, guard: bool) -> Path:
         md_path = unzipped / "modelDescription.xml"
         md_path.write_bytes(model_description(component, md_path.read_bytes()))
         guarded = guard and install_guard3(unzipped, component)
-        write_documentation(unzipped, name, standalone=False)
+        write_documentation(unzipped, name, standalone=False, fmi_version=3)
         _write_record(unzipped, name, {"guard": guarded, "fmi_version": 3})
         target = out_dir / f"{name}.fmu"
         _zip_dir(unzipped, target)

@@ -16,8 +16,9 @@ from pathlib import Path
 from .readme import readme_text
 
 
-def host_requirements(standalone: bool) -> str:
-    """The "Host requirements" section (markdown) for a normal or a standalone build."""
+def host_requirements(standalone: bool, fmi_version: int = 2) -> str:
+    """The "Host requirements" section (markdown) for a normal or a standalone build
+    (of FMI 2.0; the FMI 3.0 build has no standalone variant)."""
     version = f"{sys.version_info.major}.{sys.version_info.minor}"
     machine = platform.machine()
     if standalone:
@@ -37,28 +38,36 @@ def host_requirements(standalone: bool) -> str:
             f"This FMU runs Python code on the Python that built it: Python "
             f"{platform.python_version()} at `{sys.base_prefix}`, with numpy.",
             "",
-            f"- A Python host (fmpy, libcosimpy) must run Python {version} with numpy.",
+            f"- A Python host (fmpy, libcosimpy) must run Python {version} with numpy."
+            if fmi_version == 2 else
+            f"- A Python host (fmpy) must run Python {version} with numpy (OSP libcosim "
+            "does not run FMI 3.0 FMUs).",
             f"- A C or C++ host on linux64 ({machine}) needs that Python installation on "
             "the machine: the FMU's C layer starts it (without reading or changing the "
             "host's environment); `UVMS_COSIM_PYTHONHOME` and `UVMS_COSIM_PYTHONPATH` "
             "point it elsewhere.",
             "- For a machine without that Python, build the standalone FMUs: "
-            "`uvms-cosim build --standalone`.",
+            "`uvms-cosim build --standalone`." if fmi_version == 2 else
+            "- For a machine without that Python, use the standalone FMI 2.0 FMUs "
+            "(`uvms-cosim build --standalone`): the FMI 3.0 build has no standalone "
+            "variant.",
         ]
     return "\n".join(["## Host requirements", "", *body, ""])
 
 
-def documentation_text(name: str, standalone: bool) -> str:
+def documentation_text(name: str, standalone: bool, fmi_version: int = 2) -> str:
     """``documentation/readme.md`` of FMU ``name``: its readme and host requirements."""
-    return readme_text(name).rstrip("\n") + "\n\n" + host_requirements(standalone)
+    return (readme_text(name).rstrip("\n") + "\n\n"
+            + host_requirements(standalone, fmi_version))
 
 
-def write_documentation(unzipped: Path, name: str, standalone: bool) -> None:
+def write_documentation(unzipped: Path, name: str, standalone: bool,
+                        fmi_version: int = 2) -> None:
     """Write ``documentation/readme.md`` and ``documentation/index.html`` into an
     unzipped FMU (the page shows the readme's text as it is)."""
     folder = Path(unzipped) / "documentation"
     folder.mkdir(parents=True, exist_ok=True)
-    text = documentation_text(name, standalone)
+    text = documentation_text(name, standalone, fmi_version)
     (folder / "readme.md").write_text(text, encoding="utf-8")
     page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head><meta charset=\"utf-8\">"
             f"<title>{html.escape(name)}</title></head>\n<body>\n<pre>\n"

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from .. import __version__
 from . import reference
+from .arrays import fmi3_variables
 from .declarations import COMPONENTS, Component
 from .folders import fmu_folders
 
@@ -117,6 +118,20 @@ def variable_table(component: Component) -> list[str]:
     return lines
 
 
+def fmi3_table(component: Component) -> list[str]:
+    """The markdown table of the variables of the FMI 3.0 build: value reference,
+    name, type, causality and dimension (the rest is in the scalar table)."""
+    lines = ["| Value reference | Name | Type | Causality | Dimension | Elements |",
+             "|---|---|---|---|---|---|"]
+    scalars = component.variables
+    for vr, a in enumerate(fmi3_variables(component)):
+        elements = ", ".join(f"`{scalars[k].name}`" for k in a.elements) if a.dimension \
+            else ""
+        lines.append(f"| {vr} | `{a.name}` | {a.fmi3_type} | {a.causality} | "
+                     f"{a.dimension or ''} | {elements} |")
+    return lines
+
+
 def readme_text(name: str) -> str:
     """The readme of FMU ``name``: description, equations and variable table (markdown)."""
     component: Component = COMPONENTS[name]
@@ -136,6 +151,16 @@ def readme_text(name: str) -> str:
         "## Variables",
         "",
         *variable_table(component),
+        "",
+        "## FMI 3.0",
+        "",
+        *textwrap.wrap("`uvms-cosim build --fmi-version 3` builds the same FMU for FMI 3.0 "
+                       "(see `docs/fmi3.md`): each vector above is one Float64 array, "
+                       "Integer is Int32, and `time` is the independent variable. Its "
+                       "variables, with their value references:", 88,
+                       break_on_hyphens=False),
+        "",
+        *fmi3_table(component),
         "",
         "## Reference result",
         "",
