@@ -141,3 +141,16 @@ def test_fmpy_runs_the_plant_with_array_inputs_and_parameters(fmus3):
     for k in range(50):  # fmpy's communication points: start + k * interval
         plant.step(k * 1e-3, (k + 1) * 1e-3 - k * 1e-3, [0.0, 1.0, 0.0])
     assert np.array_equal(result["q"][-1], np.asarray(plant.x[:3]))
+
+
+def test_fmi3_build_digest_covers_the_shared_guard_sources():
+    """The FMI 3.0 guard compiles the FMI 2.0 guard's interpreter start-up: a change
+    there makes the FMI 3.0 FMUs stale too."""
+    from uvms_cosim.fmi.build import PACKAGE_DIR, guard_sources
+
+    names = {p.relative_to(PACKAGE_DIR).as_posix() for p in guard_sources(3)}
+    assert {"fmi/guard3/guard3.c", "fmi/guard3/build.py", "fmi/guard/embedded_python.c",
+            "fmi/guard/embedded_python.h", "fmi/guard/build.py"} <= names
+    assert all(p.is_file() for p in guard_sources(3))
+    assert "fmi/guard3/guard3.c" not in {p.relative_to(PACKAGE_DIR).as_posix()
+                                         for p in guard_sources(2)}

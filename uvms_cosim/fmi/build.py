@@ -429,12 +429,25 @@ def source_digest(name: str, options: Mapping[str, object]) -> str | None:
         add(f"uvms_cosim/{rel}", (PACKAGE_DIR / rel).read_bytes())
     if options.get("standalone"):
         add("uvms_cosim/fmi/runtime.py", (PACKAGE_DIR / "fmi" / "runtime.py").read_bytes())
-    guard_dir = PACKAGE_DIR / "fmi" / ("guard3" if fmi_version == 3 else "guard")
     if options.get("guard"):
-        for path in sorted(guard_dir.glob("*")):
-            if path.suffix in (".py", ".c", ".h"):
-                add(f"guard/{path.name}", path.read_bytes())
+        for path in guard_sources(fmi_version):
+            add(path.relative_to(PACKAGE_DIR / "fmi").as_posix(), path.read_bytes())
     return digest.hexdigest()
+
+
+def guard_sources(fmi_version: int = 2) -> list[Path]:
+    """The files the guard of an FMI ``fmi_version`` FMU is generated and compiled from:
+    ``fmi/guard/`` for FMI 2.0; ``fmi/guard3/`` and the parts of ``fmi/guard/`` it
+    uses (the interpreter start-up and the Python environment) for FMI 3.0."""
+    def sources(folder: Path) -> list[Path]:
+        return sorted(p for p in folder.glob("*") if p.suffix in (".py", ".c", ".h"))
+
+    guard = PACKAGE_DIR / "fmi" / "guard"
+    if fmi_version == 2:
+        return sources(guard)
+    shared = [guard / name for name in ("__init__.py", "build.py", "embedded_python.c",
+                                         "embedded_python.h")]
+    return sources(PACKAGE_DIR / "fmi" / "guard3") + shared
 
 
 def recorded_build(fmu: str | Path) -> dict | None:
