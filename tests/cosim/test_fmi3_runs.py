@@ -122,3 +122,44 @@ def test_missing_fmu_in_a_folder_of_fmi3_builds_is_built_for_fmi3(fmus3, tmp_pat
     assert f"building NNController for FMI 3.0 into {folder}" in done.stderr
     log = (tmp_path / "out" / "log.txt").read_text()
     assert "fmi3InstantiateCoSimulation: instance 'ctrl'" in log
+
+
+STOPPER = """
+from pythonfmu3 import Fmi3Causality, Fmi3Slave, Fmi3StepResult, Fmi3Variability, Float64
+
+
+class Stopper(Fmi3Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.time = 0.0
+        self.y = 0.0
+        self.register_variable(Float64("time", causality=Fmi3Causality.independent,
+                                       variability=Fmi3Variability.continuous))
+        self.register_variable(Float64("y", causality=Fmi3Causality.output,
+                                       variability=Fmi3Variability.continuous))
+
+    def do_step(self, current_time, step_size):
+        self.time = current_time + step_size
+        self.y = self.time
+        return Fmi3StepResult(terminateSimulation=self.time >= 0.05 - 1e-12)
+"""
+
+
+def test_foreign_fmi3_fmu_that_ends_the_simulation(tmp_path):
+    """A plain pythonfmu3 FMU (not ours, no guard) that sets terminateSimulation: the
+    run ends at its time with the row of that time, and says so."""
+    (tmp_path / "stopper.py").write_text(STOPPER)
+    subprocess.run([sys.executable, "-m", "pythonfmu3", "build", "-f", "stopper.py",
+                    "-d", "."], cwd=tmp_path, check=True, capture_output=True, timeout=300)
+    scenario = tmp_path / "stop.toml"
+    scenario.write_text('name = "stop"\nrecord = ["stop.y"]\n[experiment]\nstart = 0.0\n'
+                        'stop = 0.1\nstep = 0.01\n[components.stop]\nfmu = "Stopper.fmu"\n')
+    done = cli("run", scenario, "--no-figures", "--quiet", "--out", tmp_path / "out")
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.splitlines()[-1] == (
+        "uvms-cosim: stop: stopped early: stop (Stopper) ended the simulation at t = 0.05 s "
+        "(terminateSimulation in the step from 0.04 s)")
+    times, columns, data = read_csv(tmp_path / "out" / "results.csv")
+    assert columns == ["stop.y"]
+    assert np.array_equal(times, [0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
+    assert np.array_equal(data[:, 0], times)
