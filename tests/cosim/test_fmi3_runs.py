@@ -163,3 +163,23 @@ def test_foreign_fmi3_fmu_that_ends_the_simulation(tmp_path):
     assert columns == ["stop.y"]
     assert np.array_equal(times, [0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
     assert np.array_equal(data[:, 0], times)
+
+
+@pytest.mark.parametrize("connection, message", [
+    ('"plant.q", "ctrl.dq"',
+     "units differ: 'plant.q[1]' is in rad, 'ctrl.dq[1]' in rad/s"),
+    ('"plant.q[1]", "ctrl.q"',
+     "vector lengths differ: 'plant.q[1]' has 1 elements, 'ctrl.q' has 3"),
+])
+def test_fmi3_arrays_get_the_unit_and_size_checks(fmus3, tmp_path, connection, message):
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(
+        f'name = "bad"\nconnections = [[{connection}]]\n'
+        f'[experiment]\nstart = 0.0\nstop = 0.01\nstep = 0.001\n'
+        f'[components.plant]\nfmu = "{fmus3["UvmsArm"]}"\n'
+        f'[components.ctrl]\nfmu = "{fmus3["PDController"]}"\n')
+    done = cli("run", scenario, "--no-figures", "--quiet", "--out", tmp_path / "out")
+    assert done.returncode == 2
+    first = connection.replace('", "', '" -> "')
+    assert done.stderr == (f"uvms-cosim: error: {scenario}: connections #1 ({first}): "
+                           f"{message}\n")
