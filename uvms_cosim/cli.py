@@ -455,7 +455,8 @@ def _validate_parser(sub) -> None:
                     "(each must return fmi2Error and log why). A failed contract check is a "
                     "problem of a uvms-cosim FMU and a 'contract' finding, not counted, of "
                     "any other FMU. Each FMU is checked in its own process, so a crash is "
-                    "reported as a problem.",
+                    "reported as a problem. FMI 3.0 FMUs get the same checks in FMI 3.0 "
+                    "terms, and two instances stepped in turn (see docs/fmi3.md).",
         epilog="Exit code: the total number of problems, capped at 125 (0: all passed); "
                "2 for an FMU argument that does not exist.")
     p.add_argument("fmus", nargs="*", metavar="FMU",

@@ -28,6 +28,12 @@ detect them, nor says what it logs):
 
 A failed contract check is a problem of a uvms-cosim FMU; of any other FMU it is a
 ``contract`` finding, reported but not counted in the exit code.
+
+An FMI 3.0 FMU (:class:`Fmu3UnderTest`) goes through the same checks with fmpy's
+``FMU3Slave`` behind :class:`Slave3`, which offers the calls the checks make (a set of
+one value per array fills the array); its declarations are checked against
+``arrays.fmi3_variables``, the wrong GUID becomes a wrong instantiation token, and
+``several instances`` checks that two instances stepped in turn run as each alone.
 """
 
 from __future__ import annotations
