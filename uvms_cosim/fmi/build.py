@@ -39,7 +39,7 @@ from .documentation import write_documentation
 from .folders import FMUS_DIR
 from .model_description import COSIMULATION_OPTIONS, finalize
 from .model_description3 import model_description
-from .runtime import Runtime
+from .runtime import PACKED, Runtime
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 """The uvms_cosim package folder whose modules are copied into the FMUs."""
@@ -164,7 +164,10 @@ def _zip_dir(folder: Path, target: Path) -> None:
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for path in files:
             info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
+            # The packed runtime is deflated inside: stored, a host unzipping the FMU
+            # copies it instead of inflating it again for nothing.
+            stored = info.filename == f"resources/{PACKED}"
+            info.compress_type = zipfile.ZIP_STORED if stored else zipfile.ZIP_DEFLATED
             mode = 0o755 if path.suffix in (".so", ".dll", ".dylib") else 0o644
             info.external_attr = (0o100000 | mode) << 16
             zf.writestr(info, path.read_bytes())
@@ -446,7 +449,7 @@ def guard_sources(fmi_version: int = 2) -> list[Path]:
     if fmi_version == 2:
         return sources(guard)
     shared = [guard / name for name in ("__init__.py", "build.py", "embedded_python.c",
-                                         "embedded_python.h")]
+                                         "embedded_python.h", "unpack.c", "unpack.h")]
     return sources(PACKAGE_DIR / "fmi" / "guard3") + shared
 
 

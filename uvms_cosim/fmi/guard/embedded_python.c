@@ -23,6 +23,7 @@
 #include <sys/stat.h>
 
 #include "embedded_python.h"
+#include "unpack.h"
 
 #define PYTHON_FUNCTIONS(X) \
     X(Py_IsInitialized) X(Py_GetVersion) X(PyPreConfig_InitIsolatedConfig) \
@@ -226,6 +227,12 @@ static int start_here(const embedded_python_setup *setup, char *error, size_t si
 {
     char probe[PATH_MAX];
     snprintf(probe, sizeof probe, "%s/%s", setup->home, setup->stdlib_probe);
+    /* Unpacked only here, where it is needed: a host whose own Python runs the FMU
+     * never pays for inflating the runtime. */
+    const int unpack = setup->packed[0] && !is_directory(setup->home)
+                       && is_file(setup->packed);
+    if (unpack && unpack_archive(setup->packed, setup->home, error, size))
+        return -1;
     if (!is_directory(setup->home)) {
         snprintf(error, size, "the Python home '%s' is not a folder", setup->home);
         return -1;
@@ -277,8 +284,9 @@ static int start_here(const embedded_python_setup *setup, char *error, size_t si
      * released until a call needs it. */
     py.PyEval_SaveThread();
     thread_attached = 1;
-    snprintf(origin, sizeof origin, "Python %.*s started from %s%s%s%s",
+    snprintf(origin, sizeof origin, "Python %.*s started from %s%s%s%s%s",
              (int)strcspn(py.Py_GetVersion(), " "), py.Py_GetVersion(), setup->home,
+             unpack ? " (unpacked from its archive now)" : "",
              isolate ? ", in a link-map namespace of its own (the host runs Python " : "",
              isolate ? host_version : "", isolate ? ")" : "");
     return 0;
@@ -324,10 +332,9 @@ int embedded_python_start(const embedded_python_setup *setup, char *error, size_
         int failed = use_host(setup, &used, start_error, sizeof start_error);
         if (!failed && !used)
             failed = start_here(setup, start_error, sizeof start_error);
-        /* Isolated, pythonfmu's own thread state per call is used on threads other than
-         * the first: a key of the host's libc per FMU would run into the runtime's. */
-        if (!failed && !isolate
-            && pthread_key_create(&state_key, release_state_at_thread_end)) {
+        /* One key of the host's libc: isolated, below the keys reserved for the
+         * runtime's libc (see load_isolated), so that the two never share a number. */
+        if (!failed && pthread_key_create(&state_key, release_state_at_thread_end)) {
             snprintf(start_error, sizeof start_error, "no thread-specific key is left");
             failed = 1;
         }
@@ -349,7 +356,7 @@ void embedded_python_attach(void)
     if (guest_ctype_init)
         guest_ctype_init();
     /* A host thread that runs Python code has its own state; pythonfmu uses it. */
-    if (!isolate && !py.PyGILState_GetThisThreadState()) {
+    if (!py.PyGILState_GetThisThreadState()) {
         py.PyGILState_Ensure();
         pthread_setspecific(state_key, py.PyEval_SaveThread());
     }
@@ -358,7 +365,7 @@ void embedded_python_attach(void)
 
 void embedded_python_detach(void)
 {
-    if (!thread_attached || isolate)
+    if (!thread_attached)
         return;
     PyThreadState *state = pthread_getspecific(state_key);
     if (state) {

@@ -15,7 +15,7 @@ from ..declarations import Component
 from ..guard.build import CFLAGS, PYTHON_VERSION, PythonEnvironment, c_string
 
 HERE = Path(__file__).parent
-EMBEDDED_PYTHON = ("embedded_python.c", "embedded_python.h")
+EMBEDDED_PYTHON = ("embedded_python.c", "embedded_python.h", "unpack.c", "unpack.h")
 """The interpreter start-up shared with the FMI 2.0 guard (in ``guard/``)."""
 FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 FORWARD_SUFFIX3 = "_pythonfmu3"
@@ -94,7 +94,7 @@ def compile_guard3(header: str, output: Path, python: PythonEnvironment,
         (work / "guard3_model.h").write_text(header, encoding="utf-8")
         include = sysconfig.get_paths()["include"]
         command = [compiler, *CFLAGS, "-I.", f"-I{include}", "guard3.c", "embedded_python.c",
-                   "-o", "guard.so", "-Wl,-z,defs", "-Wl,--build-id=sha1", "-ldl",
+                   "unpack.c", "-o", "guard.so", "-Wl,-z,defs", "-Wl,--build-id=sha1", "-ldl",
                    "-lpthread", "-lm", "-Wl,--no-as-needed", str(python.libpython),
                    f"-Wl,-rpath,{python.libpython.parent}"]
         done = subprocess.run(command, cwd=work, capture_output=True, text=True,

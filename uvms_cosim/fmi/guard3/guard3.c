@@ -99,9 +99,11 @@ static int start_python(char *error, size_t size)
     const char *home = getenv("UVMS_COSIM_PYTHONHOME");
     const char *first = getenv("UVMS_COSIM_PYTHONPATH");
     const embedded_python_setup setup = {
-        GUARD_LIBPYTHON_PATH, home && *home ? home : GUARD_PYTHONHOME, GUARD_STDLIB_PROBE,
-        home_paths, sizeof home_paths / sizeof *home_paths, GUARD_PYTHONPATH,
-        first ? first : "", GUARD_PYTHON_VERSION, 0, ""};
+        .library = GUARD_LIBPYTHON_PATH, .home = home && *home ? home : GUARD_PYTHONHOME,
+        .stdlib_probe = GUARD_STDLIB_PROBE, .home_paths = home_paths,
+        .n_home_paths = sizeof home_paths / sizeof *home_paths,
+        .extra_paths = GUARD_PYTHONPATH, .first_paths = first ? first : "",
+        .version = GUARD_PYTHON_VERSION, .may_isolate = 0, .preload = "", .packed = ""};
     return embedded_python_start(&setup, error, size);
 }
 
