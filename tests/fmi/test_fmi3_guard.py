@@ -217,3 +217,29 @@ def test_exported_functions_are_fmi3_only(guarded):
     assert functions and all(n.startswith("fmi3") for n in functions), functions
     assert {"fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3GetFloat64"} <= functions
     assert len(functions) == 75  # every function of fmi3Functions.h
+
+
+_STATE_REUSE = """
+import gc
+slave.enterInitializationMode(startTime=0.0)
+slave.exitInitializationMode()
+def held():
+    return sum(1 for o in gc.get_objects()
+               if isinstance(o, dict) and o.get("model") == "JointTrajectory" and "core" in o)
+state = slave.getFMUState()
+for k in range(10):
+    slave.doStep(k * 0.01, 0.01)
+    slave.fmi3GetFMUState(slave.component, ctypes.byref(state))  # the same state again
+expected = slave.getFloat64([vr['q_d']], nValues=3)
+slave.doStep(0.1, 0.01)
+slave.setFMUState(state)
+print(held(), slave.getFloat64([vr['q_d']], nValues=3) == expected)
+"""
+
+
+def test_fmu_state_passed_back_is_overwritten_without_a_leak(bare, guarded):
+    """pythonfmu3 keeps every state a reused FMU state held; the guard releases it."""
+    done = _child(_STATE_REUSE, bare / "JointTrajectory.fmu")
+    assert done.stdout.split() == ["11", "True"], done.stderr
+    done = _child(_STATE_REUSE, guarded / "JointTrajectory.fmu")
+    assert done.stdout.split() == ["1", "True"], done.stderr

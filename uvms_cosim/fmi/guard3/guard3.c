@@ -771,13 +771,17 @@ fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState)
     } else if (!(w = state_of(g, "fmi3GetFMUState", w))) {
         return fmi3Error;
     }
-    fmi3Status status = forwarded(g, "fmi3GetFMUState",
-                                  INNER(GetFMUState)(g->inner, &w->inner));
+    fmi3FMUState inner = NULL;
+    fmi3Status status = forwarded(g, "fmi3GetFMUState", INNER(GetFMUState)(g->inner, &inner));
     if (status > fmi3Warning) {
         if (fresh)
             free(w);
         return status;
     }
+    /* pythonfmu3 overwrites a state passed back to it without releasing what it held. */
+    if (w->inner)
+        INNER(FreeFMUState)(g->inner, &w->inner);
+    w->inner = inner;
     w->state = g->state;
     w->time = g->time;
     *FMUState = w;
