@@ -243,3 +243,31 @@ def test_fmu_state_passed_back_is_overwritten_without_a_leak(bare, guarded):
     assert done.stdout.split() == ["11", "True"], done.stderr
     done = _child(_STATE_REUSE, guarded / "JointTrajectory.fmu")
     assert done.stdout.split() == ["1", "True"], done.stderr
+
+
+_SERIALIZE_SIZE = """
+slave.enterInitializationMode(startTime=0.0)
+slave.exitInitializationMode()
+state = slave.getFMUState()
+size = ctypes.c_size_t()
+slave.fmi3SerializedFMUStateSize(slave.component, state, ctypes.byref(size))
+buffer = (ctypes.c_uint8 * (size.value + 64))()
+print(size.value)
+try:
+    slave.fmi3SerializeFMUState(slave.component, state, buffer, size.value + 64)
+    print('accepted')
+except Exception as exc:
+    print('refused', exc.status)
+print(log[-1] if log else '')
+"""
+
+
+def test_serialize_into_a_buffer_of_another_size_is_refused(bare, guarded):
+    """pythonfmu3 copies as many bytes as the host says, reading past the state."""
+    done = _child(_SERIALIZE_SIZE, bare / "JointTrajectory.fmu")
+    assert done.stdout.splitlines()[1] == "accepted", done.stderr
+    done = _child(_SERIALIZE_SIZE, guarded / "JointTrajectory.fmu")
+    size, status, message = done.stdout.splitlines()
+    assert status == "refused 3", done.stderr
+    assert message == (f"fmi3SerializeFMUState: a buffer of {int(size) + 64} bytes for a "
+                       f"state of {size} bytes; fmi3SerializedFMUStateSize gives the size")

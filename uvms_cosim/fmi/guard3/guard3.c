@@ -854,17 +854,23 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState,
     guard_state_t *w = state_of(g, "fmi3SerializeFMUState", FMUState);
     if (!w)
         return fmi3Error;
-    if (!serializedState || size < STATE_HEADER)
-        return reject(g, "fmi3SerializeFMUState: a buffer of %zu bytes is too small; "
-                         "fmi3SerializedFMUStateSize gives the size", size);
+    /* pythonfmu3 copies `size` bytes whatever the state's length: more reads past it. */
+    size_t inner = 0;
+    fmi3Status status = forwarded(g, "fmi3SerializeFMUState",
+                                  INNER(SerializedFMUStateSize)(g->inner, w->inner, &inner));
+    if (status > fmi3Warning)
+        return status;
+    if (!serializedState || size != STATE_HEADER + inner)
+        return reject(g, "fmi3SerializeFMUState: a buffer of %zu bytes for a state of %zu "
+                         "bytes; fmi3SerializedFMUStateSize gives the size", size,
+                      STATE_HEADER + inner);
     const unsigned magic = STATE_MAGIC, mode = (unsigned)w->state;
     memcpy(serializedState, &magic, 4);
     memcpy(serializedState + 4, &mode, 4);
     memcpy(serializedState + 8, &w->time, 8);
     return forwarded(g, "fmi3SerializeFMUState",
                      INNER(SerializeFMUState)(g->inner, w->inner,
-                                              serializedState + STATE_HEADER,
-                                              size - STATE_HEADER));
+                                              serializedState + STATE_HEADER, inner));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[],
