@@ -271,3 +271,27 @@ def test_serialize_into_a_buffer_of_another_size_is_refused(bare, guarded):
     assert status == "refused 3", done.stderr
     assert message == (f"fmi3SerializeFMUState: a buffer of {int(size) + 64} bytes for a "
                        f"state of {size} bytes; fmi3SerializedFMUStateSize gives the size")
+
+
+_COUNTS = """
+slave.enterInitializationMode(startTime=0.0)
+slave.exitInitializationMode()
+for n in (2, 4):
+    try:
+        slave.getFloat64([vr['q_d']], nValues=n)
+    except Exception as exc:
+        print('refused', exc.status, log[-1])
+try:
+    slave.setFloat64([vr['time']], [1.0])
+except Exception as exc:
+    print('refused', exc.status, log[-1])
+"""
+
+
+def test_value_counts_and_the_independent_variable(guarded):
+    done = _child(_COUNTS, guarded / "JointTrajectory.fmu")
+    assert done.stdout.splitlines() == [
+        "refused 3 fmi3GetFloat64: nValues = 2, but the variables hold 3 values",
+        "refused 3 fmi3GetFloat64: nValues = 4, but the variables hold 3 values",
+        "refused 3 fmi3SetFloat64: 'time' (value reference 9) is the independent variable "
+        "and cannot be set"], done.stderr
