@@ -2,18 +2,21 @@
  * load and run without Python in the host process.
  *
  *   host3 LIBRARY RESOURCE_PATH TOKEN [-h STEP] [-T STOP] [-r VR=V1[:V2...]]
- *         [-i VR=VALUE] [-b VR=0|1] [-s] -o VR:N[,VR:N...]
+ *         [-i VR=VALUE] [-b VR=0|1] [-s] [-t] -o VR:N[,VR:N...]
  *
  * -r sets a Float64 variable (an array: its values separated by ':'), -i an Int32 and
  * -b a Boolean variable, in initialization mode. Runs fixed steps of STEP (default
  * 0.01 s) from 0 to STOP (default 1 s) and prints "time" and the N values of each
  * Float64 output -o as CSV, one row per communication point. -s, halfway, saves the
  * FMU state, serializes and deserializes it, runs to the end, restores the state and
- * runs the second half again: the CSV then has the second half twice. Exits with 0, or
- * 1 after the first FMI call that does not return fmi3OK.
+ * runs the second half again: the CSV then has the second half twice. -t makes each
+ * step (doStep, then the get of the outputs) on a new thread, started after the
+ * previous one ended (not with -s). Exits with 0, or 1 after the first FMI call that does not return
+ * fmi3OK.
  */
 #include <dlfcn.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -80,6 +83,28 @@ static void parse_outputs(char *text)
     }
 }
 
+/* One step of -t, run on a thread of its own. */
+typedef struct {
+    fmi3DoStepTYPE *do_step;
+    fmi3GetFloat64TYPE *get;
+    fmi3Instance c;
+    double t, h;
+    double *values;
+    fmi3Status status;
+    fmi3Boolean event, terminate, early;
+    fmi3Float64 last;
+} step_t;
+
+static void *step_on_thread(void *arg)
+{
+    step_t *s = arg;
+    s->status = s->do_step(s->c, s->t, s->h, fmi3True, &s->event, &s->terminate, &s->early,
+                           &s->last);
+    if (s->status == fmi3OK)
+        s->status = s->get(s->c, outputs, n_outputs, s->values, n_output_values);
+    return NULL;
+}
+
 #define LOAD(name) \
     name##TYPE *name = (name##TYPE *)dlsym(lib, #name); \
     if (!name) { fprintf(stderr, "host3: no %s in %s\n", #name, argv[1]); return 1; }
@@ -97,10 +122,12 @@ int main(int argc, char **argv)
     if (argc < 4)
         usage("missing arguments");
     double h = 0.01, stop = 1.0;
-    int state_round_trip = 0;
+    int state_round_trip = 0, hop = 0;
     for (int k = 4; k < argc; k++) {
         if (!strcmp(argv[k], "-s"))
             state_round_trip = 1;
+        else if (!strcmp(argv[k], "-t"))
+            hop = 1;
         else if (k + 1 >= argc)
             usage("an option needs a value");
         else if (!strcmp(argv[k], "-h"))
@@ -118,6 +145,8 @@ int main(int argc, char **argv)
         else
             usage("unknown option");
     }
+    if (hop && state_round_trip)
+        usage("-t and -s do not go together");
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         fprintf(stderr, "host3: %s\n", dlerror());
@@ -176,7 +205,8 @@ int main(int argc, char **argv)
             CHECK(fmi3DeserializeFMUState(c, bytes, size, &saved));
             free(bytes);
         }
-        CHECK(fmi3GetFloat64(c, outputs, n_outputs, values, n_output_values));
+        if (!hop || n == 0)
+            CHECK(fmi3GetFloat64(c, outputs, n_outputs, values, n_output_values));
         printf("%.17g", t);
         for (size_t k = 0; k < n_output_values; k++)
             printf(",%.17g", values[k]);
@@ -188,7 +218,20 @@ int main(int argc, char **argv)
             n = half - 1; /* the loop's n++ makes it half: the second half again */
             continue;
         }
-        if (n < n_steps) {
+        if (n < n_steps && hop) {
+            step_t s = {fmi3DoStep, fmi3GetFloat64, c, t, (n + 1) * h - t, values, fmi3OK,
+                        fmi3True, fmi3True, fmi3True, -1.0};
+            pthread_t thread;
+            if (pthread_create(&thread, NULL, step_on_thread, &s) || pthread_join(thread, NULL)) {
+                fprintf(stderr, "host3: no thread\n");
+                return 1;
+            }
+            if (s.status != fmi3OK || s.event || s.terminate || s.early) {
+                fprintf(stderr, "host3: step at %.17g on its thread: status %s\n", t,
+                        STATUS[s.status]);
+                return 1;
+            }
+        } else if (n < n_steps) {
             fmi3Boolean event = fmi3True, terminate = fmi3True, early = fmi3True;
             fmi3Float64 last = -1.0;
             CHECK(fmi3DoStep(c, t, (n + 1) * h - t, fmi3True, &event, &terminate, &early,

@@ -54,7 +54,7 @@ def host3(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("host3") / "host3"
     subprocess.run(["gcc", "-std=gnu11", "-O2", "-Wall", "-Wextra", "-Werror",
                     f"-I{fmi3_header_dir()}", str(HOST3_SOURCE), "-o", str(out), "-ldl",
-                    "-lm"], check=True, capture_output=True, text=True)
+                    "-lm", "-lpthread"], check=True, capture_output=True, text=True)
     return out
 
 
@@ -153,3 +153,16 @@ def test_unguarded_pythonfmu3_binary_does_not_load_in_a_c_host(tmp_path, host3):
     done = run_host3(host3, bare, "PDController", ["-o", "4:3"])
     assert done.returncode == 1
     assert "PDController.so: undefined symbol: _Py_NoneStruct" in done.stderr
+
+
+def test_steps_each_on_a_new_host_thread_equal_one_thread(fmu3_dirs, host3):
+    """Every step from a thread of its own (one at a time): the guard gives each host
+    thread a Python thread state; the run is the single-threaded one, bit for bit."""
+    arm = fmu3_dirs["UvmsArm"]
+    u, q, i = (_vr("UvmsArm", n) for n in ("u_e", "q", "i"))
+    args = ["-r", f"{u}=3:-1:2", "-T", "0.2", "-o", f"{q}:3,{i}:3"]
+    one = run_host3(host3, arm, "UvmsArm", args)
+    hops = run_host3(host3, arm, "UvmsArm", [*args, "-t"])
+    assert one.returncode == 0 and hops.returncode == 0, one.stderr + hops.stderr
+    assert len(_rows(one.stdout)) == 21
+    assert hops.stdout == one.stdout
