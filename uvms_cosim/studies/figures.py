@@ -173,7 +173,7 @@ def _symlog(ax, values: Sequence[np.ndarray]) -> None:
 
 def _save(fig, path: Path) -> None:
     # Light PNG compression: the default level took a tenth of the drawing time, for
-    # files hardly smaller (these figures are mostly flat colour).
+    # files only 12 % smaller (606 against 692 kB for the six of the paper run).
     fig.savefig(path, dpi=_DPI, pil_kwargs={"compress_level": 1})
 
 
