@@ -408,3 +408,36 @@ class MountParameters:
         _as_vectors(self)
         _check_vector("mount", "position", self.position)
         _check_vector("mount", "rpy", self.rpy)
+
+
+@dataclass(frozen=True)
+class StationKeepingParameters:
+    """Gains, limits and set point of the vehicle's station-keeping PID.
+
+    The defaults suit the ``rexrov`` preset: per axis, kp = M w^2 and kd = 2 M w with
+    M the rigid plus added mass (or inertia) of that axis and w = 0.6 rad/s, ki about
+    kp w / 10, rounded; the limits are of the order of the RexROV's thrusters.
+
+    Attributes
+    ----------
+    position_d : position to hold, world, m.
+    rpy_d : attitude to hold (roll, pitch, yaw), rad.
+    kp, ki, kd : proportional, integral and derivative gains per body axis (6,).
+    tau_max : thrust limit per body axis (6,), N and N m; 0 means no limit.
+    """
+
+    position_d: Vector3 = (0.0, 0.0, 0.0)
+    rpy_d: Vector3 = (0.0, 0.0, 0.0)
+    kp: Vector6 = (1000.0, 1100.0, 2000.0, 400.0, 600.0, 350.0)
+    ki: Vector6 = (60.0, 70.0, 120.0, 25.0, 35.0, 20.0)
+    kd: Vector6 = (3200.0, 3700.0, 6600.0, 1300.0, 2000.0, 1100.0)
+    tau_max: Vector6 = (2000.0, 2000.0, 2000.0, 1000.0, 1000.0, 1000.0)
+
+    def __post_init__(self) -> None:
+        _as_vectors(self)
+        owner = "station_keeping"
+        for name in ("position_d", "rpy_d"):
+            _check_vector(owner, name, getattr(self, name))
+        for name in ("kp", "ki", "kd", "tau_max"):
+            _check_vector6(owner, name, getattr(self, name))
+            _check_non_negative(owner, name, getattr(self, name))

@@ -131,3 +131,23 @@ def rigid_inertia(mass: float, com: FloatArray, inertia_com: FloatArray) -> Floa
     out[3:, :3] = mass * s
     out[3:, 3:] = np.asarray(inertia_com, dtype=float) - mass * s @ s
     return out
+
+
+def pack_symmetric(matrix: FloatArray) -> list[float]:
+    """The 21 upper-triangle entries of a symmetric 6x6 matrix, row by row:
+    (1,1), (1,2), ..., (1,6), (2,2), ..., (6,6)."""
+    m = np.asarray(matrix, dtype=float)
+    return [float(m[i, j]) for i in range(6) for j in range(i, 6)]
+
+
+def unpack_symmetric(values) -> FloatArray:
+    """The symmetric 6x6 matrix of :func:`pack_symmetric`'s 21 values, (6, 6)."""
+    if len(values) != 21:
+        raise ValueError(f"a packed symmetric 6x6 matrix has 21 values, got {len(values)}")
+    out = np.empty((6, 6))
+    k = 0
+    for i in range(6):
+        for j in range(i, 6):
+            out[i, j] = out[j, i] = values[k]
+            k += 1
+    return out

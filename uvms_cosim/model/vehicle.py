@@ -116,17 +116,34 @@ class VehicleModel:
             [quaternion_to_rotation(quat) @ nu[:3], quaternion_rate(quat, nu[3:])]
         )
 
-    def derivative(self, x: FloatArray, tau: FloatArray) -> FloatArray:
-        """dx/dt for state x = (p, q, nu) and body wrench tau, (13,)."""
-        return np.concatenate([self.kinematics(x), self.acceleration(x, tau)])
+    def derivative(
+        self,
+        x: FloatArray,
+        tau: FloatArray,
+        extra_inertia: FloatArray | None = None,
+        extra_bias: FloatArray | None = None,
+    ) -> FloatArray:
+        """dx/dt for state x = (p, q, nu) and body wrench tau, (13,); the load as in
+        :meth:`acceleration`."""
+        return np.concatenate([self.kinematics(x),
+                               self.acceleration(x, tau, extra_inertia, extra_bias)])
 
-    def step(self, x: FloatArray, h: float, tau: FloatArray) -> FloatArray:
-        """One RK4 step of h (s) with tau held; the quaternion is renormalised after."""
+    def step(
+        self,
+        x: FloatArray,
+        h: float,
+        tau: FloatArray,
+        extra_inertia: FloatArray | None = None,
+        extra_bias: FloatArray | None = None,
+    ) -> FloatArray:
+        """One RK4 step of h (s) with tau and the load held; the quaternion is
+        renormalised after."""
         x = np.asarray(x, dtype=float)
-        k1 = self.derivative(x, tau)
-        k2 = self.derivative(x + 0.5 * h * k1, tau)
-        k3 = self.derivative(x + 0.5 * h * k2, tau)
-        k4 = self.derivative(x + h * k3, tau)
+        load = (extra_inertia, extra_bias)
+        k1 = self.derivative(x, tau, *load)
+        k2 = self.derivative(x + 0.5 * h * k1, tau, *load)
+        k3 = self.derivative(x + 0.5 * h * k2, tau, *load)
+        k4 = self.derivative(x + h * k3, tau, *load)
         out = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
         out[3:7] /= np.linalg.norm(out[3:7])
         return out

@@ -1,0 +1,191 @@
+"""The co-simulation split of the vehicle and the arm against the coupled model.
+
+``VehiclePlant`` and ``MovingBasePlant`` are the cores of the Vehicle FMU and of the
+UvmsArm FMU on a moving base; ``coupled.VehicleArmSystem`` (checked against
+Pinocchio in ``test_moving_base.py``) integrates the same equations as one system.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uvms_cosim.model.controllers import PDController
+from uvms_cosim.model.coupled import VehicleArmSystem
+from uvms_cosim.model.moving_base import Mount, MovingBaseArm
+from uvms_cosim.model.moving_base_plant import MovingBasePlant
+from uvms_cosim.model.parameters import (
+    VEHICLE_PRESETS,
+    ArmParameters,
+    MotorParameters,
+    MountParameters,
+    PDParameters,
+    PlantParameters,
+    TrajectoryParameters,
+)
+from uvms_cosim.model.spatial import pack_symmetric, unpack_symmetric
+from uvms_cosim.model.trajectory import SinusoidalTrajectory
+from uvms_cosim.model.vehicle import VehicleModel, initial_state
+from uvms_cosim.model.vehicle_plant import VehiclePlant
+
+SMALL_ARM = ArmParameters(l=(0.15, 0.25, 0.25), m=(0.40, 0.35, 0.35), r=(0.02, 0.02, 0.02))
+SMALL_MOTOR = MotorParameters(L=(0.01,) * 3, R=(1.0,) * 3, K=(0.5,) * 3, Km=(0.5,) * 3)
+CASES = {
+    "rexrov": (PlantParameters(), MountParameters(position=(0.8, 0.1, 0.8), rpy=(0.1, 0.0, 0.3)),
+               PDParameters()),
+    "bluerov2-heavy": (PlantParameters(arm=SMALL_ARM, motor=SMALL_MOTOR),
+                       MountParameters(position=(0.2, 0.0, -0.12), rpy=(math.pi, 0.1, 0.0)),
+                       PDParameters(lambda1=2.0, lambda2=20.0)),
+}
+"""Arm and motors, an oblique mount and PD gains per vehicle preset."""
+CURRENT = (0.2, -0.1, 0.05)
+
+
+def monolithic(preset: str):
+    """The coupled model with the motors, f(x, u) for x = (vehicle 13, q, dq, I)."""
+    plant, mount, _ = CASES[preset]
+    vp = VEHICLE_PRESETS[preset]
+    vp = type(vp)(**{**vp.__dict__, "current": CURRENT})
+    system = VehicleArmSystem(VehicleModel(vp), MovingBaseArm(plant.arm), Mount(mount))
+    km, b = np.array(plant.motor.Km), np.array(plant.arm.b)
+    r, k, ell = (np.array(v) for v in (plant.motor.R, plant.motor.K, plant.motor.L))
+
+    def f(x, u):
+        nu_dot, ddq, _ = system.accelerations(x[:19], np.zeros(6),
+                                              km * x[19:22] - b * x[16:19])
+        return np.concatenate([system.vehicle.kinematics(x[:13]), nu_dot, x[16:19], ddq,
+                               (u - r * x[19:22] - k * x[16:19]) / ell])
+
+    return system, f
+
+
+def split(preset: str, h: float):
+    plant, mount, _ = CASES[preset]
+    vp = VEHICLE_PRESETS[preset]
+    vp = type(vp)(**{**vp.__dict__, "current": CURRENT})
+    return (MovingBasePlant(plant, mount, CURRENT),
+            VehiclePlant(vp, mount, max_step=h))
+
+
+def errors(preset: str, h: float, stop: float) -> tuple[float, float]:
+    """Largest vehicle-position and joint-angle difference of the split (Gauss-Seidel
+    exchange at steps of h, arm -> vehicle -> arm) against the coupled model at h/2,
+    with the PD joint controller sampled at h in both."""
+    plant, _, gains = CASES[preset]
+    arm, vehicle = split(preset, h)
+    _, f = monolithic(preset)
+    trajectory = SinusoidalTrajectory(TrajectoryParameters())
+    ctrl = PDController(gains)
+    x = np.concatenate([initial_state(), plant.q0, plant.dq0, plant.i0])
+    quat, nu = vehicle.quaternion.copy(), vehicle.nu.copy()
+    err_p = err_q = 0.0
+    for k in range(round(stop / h)):
+        t = k * h
+        q_d, dq_d, ddq_d = trajectory.evaluate(t)
+        interface = arm.mount_interface(quat, nu)
+        nu_dot = vehicle.acceleration(np.zeros(6), interface[:21], interface[21:])
+        quat, nu = vehicle.quaternion.copy(), vehicle.nu.copy()
+        u = ctrl.output(arm.x[0:3], arm.x[3:6], arm.x[6:9], q_d, dq_d, ddq_d)
+        arm.step(t, h, u, quat, nu, nu_dot)
+        vehicle.step(t, h, np.zeros(6), interface[:21], interface[21:])
+        quat, nu = vehicle.quaternion.copy(), vehicle.nu.copy()
+        u = np.array(ctrl.output(x[13:16], x[16:19], x[19:22], q_d, dq_d, ddq_d))
+        hs = 0.5 * h
+        for _ in range(2):
+            k1 = f(x, u)
+            k2 = f(x + 0.5 * hs * k1, u)
+            k3 = f(x + 0.5 * hs * k2, u)
+            k4 = f(x + hs * k3, u)
+            x = x + hs / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
+            x[3:7] /= np.linalg.norm(x[3:7])
+        err_p = max(err_p, float(np.abs(vehicle.position - x[:3]).max()))
+        err_q = max(err_q, float(np.abs(np.array(arm.x[0:3]) - x[13:16]).max()))
+    return err_p, err_q
+
+
+def test_packing_of_a_symmetric_matrix_round_trips():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(6, 6))
+    sym = a + a.T
+    packed = pack_symmetric(sym)
+    assert len(packed) == 21 and packed[:6] == list(sym[0]) and packed[6] == sym[1, 1]
+    np.testing.assert_array_equal(unpack_symmetric(packed), sym)
+    with pytest.raises(ValueError, match="21 values, got 20"):
+        unpack_symmetric(packed[:20])
+
+
+@pytest.mark.parametrize("preset", sorted(CASES))
+def test_split_accelerations_are_the_coupled_ones_at_an_instant(preset):
+    """Given the same state, the vehicle's nu_dot from the arm's mount interface and
+    the arm's ddq from that nu_dot are those of the coupled model: no delay."""
+    system, _ = monolithic(preset)
+    arm, vehicle = split(preset, 1e-3)
+    rng = np.random.default_rng(7)
+    xv = initial_state(rng.normal(size=3), rng.normal(size=4), 0.3 * rng.normal(size=6))
+    q, dq, current = rng.normal(size=3), rng.normal(size=3), 5.0 * rng.normal(size=3)
+    vehicle.x = xv.copy()
+    arm.x = [*q, *dq, *current]
+    tau_j = arm.joint_torques(arm.x)
+    nu_dot, ddq, wrench = system.accelerations(np.concatenate([xv, q, dq]), np.zeros(6), tau_j)
+    interface = arm.mount_interface(xv[3:7], xv[7:13])
+    got = vehicle.acceleration(np.zeros(6), interface[:21], interface[21:])
+    np.testing.assert_allclose(got, nu_dot, rtol=1e-12, atol=1e-12)
+    z = np.concatenate([arm.x, xv[3:13]])
+    dz = arm.derivative(z, np.zeros(3), got)
+    np.testing.assert_allclose(dz[3:6], ddq, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(arm.interaction_wrench(xv[3:7], xv[7:13], got), wrench,
+                               rtol=1e-10, atol=1e-10)
+
+
+def test_vehicle_without_arm_steps_as_the_vehicle_model():
+    vp = VEHICLE_PRESETS["bluerov2-heavy"]
+    vehicle = VehiclePlant(vp, rpy0=(0.1, -0.2, 0.3), max_step=5e-4)
+    model = VehicleModel(vp)
+    x = vehicle.x.copy()
+    tau = np.array([5.0, -3.0, 2.0, 0.1, 0.2, -0.3])
+    zero21, zero6 = [0.0] * 21, [0.0] * 6
+    for k in range(5):
+        vehicle.step(k * 1e-3, 1e-3, tau, zero21, zero6)
+        for _ in range(2):
+            x = model.step(x, 5e-4, tau)
+    np.testing.assert_array_equal(vehicle.x, x)
+
+
+@pytest.mark.parametrize("preset", sorted(CASES))
+def test_split_matches_the_coupled_model_to_second_order(preset):
+    """Over 0.4 s the split follows the coupled model closely, and halving the step
+    divides the difference by about four: the exchange is second order (a held,
+    first-order exchange would only halve it)."""
+    p1, q1 = errors(preset, 2e-3, 0.4)
+    p2, q2 = errors(preset, 1e-3, 0.4)
+    assert p1 > 0.0 and q1 > 0.0
+    assert p2 < 1e-6 and q2 < 1e-5
+    assert p1 / p2 > 3.0 and q1 / q2 > 3.0
+
+
+def test_states_round_trip_and_restore_the_future():
+    arm, vehicle = split("bluerov2-heavy", 1e-3)
+    interface = arm.mount_interface(vehicle.quaternion, vehicle.nu)
+    for k in range(3):
+        nu_dot = vehicle.acceleration(np.ones(6), interface[:21], interface[21:])
+        arm.step(k * 1e-3, 1e-3, [1.0, 2.0, 3.0], vehicle.quaternion, vehicle.nu, nu_dot)
+        vehicle.step(k * 1e-3, 1e-3, np.ones(6), interface[:21], interface[21:])
+        interface = arm.mount_interface(vehicle.quaternion, vehicle.nu)
+    saved_arm, saved_vehicle = arm.get_state(), vehicle.get_state()
+
+    def advance():
+        nu_dot = vehicle.acceleration(np.ones(6), interface[:21], interface[21:])
+        arm.step(3e-3, 1e-3, [1.0, 2.0, 3.0], vehicle.quaternion, vehicle.nu, nu_dot)
+        vehicle.step(3e-3, 1e-3, np.ones(6), interface[:21], interface[21:])
+        return [*arm.get_state(), *vehicle.get_state()]
+
+    first = advance()
+    arm.set_state(saved_arm)
+    vehicle.set_state(saved_vehicle)
+    assert advance() == first
+    with pytest.raises(ValueError, match="must have 29 values, got 3"):
+        arm.set_state([0.0] * 3)
+    with pytest.raises(ValueError, match="must have 43 values, got 3"):
+        vehicle.set_state([0.0] * 3)

@@ -1,0 +1,210 @@
+"""The plant on a moving base: the arm and its motors at the vehicle's mount.
+
+State (q, dq, I), nine floats as in ``plant.py``, plus the base's attitude and twist
+(quaternion, nu of the vehicle) that the plant carries over a communication step.
+The joint torques are the motors' Km I minus the joint friction b dq, and
+
+    ddq = forward dynamics of ``MovingBaseArm`` for the base twist X nu and the
+          base acceleration X nu_dot,   L dI/dt + R I + K dq = u_e
+
+with the vehicle's nu_dot extrapolated over the step from the last two
+communication points and its attitude and twist integrated from the values at the
+step's start (``docs/model.md``, "Co-simulation split").
+
+What the vehicle needs of the arm, the mount interface Lambda and b at frame 0 (the
+base's wrench on the arm is Lambda A0 + b), is computed from the plant's own state,
+including its copy of the base's attitude and twist at the end of the last step, so
+that it does not depend on the inputs at the same instant: the master can hand it
+to the vehicle before it reads the vehicle. Before the first step the copy is the
+inputs' values.
+
+The random joint-1 torque and the end-effector pulse of the fixed base are not part
+of this mode: the vehicle's motion takes the place of the torque.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .divergence import DivergenceError
+from .moving_base import Mount, MountDynamics, MovingBaseArm
+from .parameters import MountParameters, PlantParameters
+from .plant import STATE_NAMES
+from .spatial import FloatArray, pack_symmetric, quaternion_rate, quaternion_to_rotation
+
+
+class MovingBasePlant:
+    """The arm, its motors and its mount on a vehicle, advanced by fixed-step RK4.
+
+    Parameters
+    ----------
+    params : arm, motors, initial state and the internal step (the disturbance part is
+        not used).
+    mount : pose of frame 0 in the vehicle's body frame.
+    current : the ocean current in the world frame, m/s (the vehicle's).
+    """
+
+    def __init__(self, params: PlantParameters | None = None,
+                 mount: MountParameters | None = None,
+                 current: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        p = params if params is not None else PlantParameters()
+        self.params = p
+        self.arm = MovingBaseArm(p.arm)
+        self.mount = Mount(mount)
+        self.current = np.asarray(current, dtype=float)
+        if self.current.shape != (3,) or not np.all(np.isfinite(self.current)):
+            raise ValueError(f"plant.current must be 3 finite values, got {tuple(current)}")
+        mp = p.motor
+        self._km, self._b = np.array(mp.Km), np.array(p.arm.b)
+        self._r, self._k, self._l = np.array(mp.R), np.array(mp.K), np.array(mp.L)
+        self.time = 0.0
+        self.x: list[float] = []
+        self.base: FloatArray | None = None
+        self._cache: tuple | None = None
+        self.reset()
+
+    def reset(self, time: float = 0.0) -> None:
+        """Initial state q0, dq0, i0 at ``time`` (s); the base copy is forgotten."""
+        p = self.params
+        self.time = float(time)
+        self.x = [*p.q0, *p.dq0, *p.i0]
+        self.base = None
+        self._cache = None
+        self._previous = None
+
+    # ------------------------------------------------------------------ dynamics
+    def joint_torques(self, x: Sequence[float]) -> FloatArray:
+        """Km I - b dq, (3,), N m."""
+        return self._km * np.asarray(x[6:9]) - self._b * np.asarray(x[3:6])
+
+    def _dynamics(self, x: Sequence[float], base: FloatArray) -> MountDynamics:
+        motion = self.mount.base_motion(base[:4], base[4:], self.arm.params.gravity,
+                                        self.current)
+        return self.arm.mount_dynamics(x[0:3], x[3:6], self.joint_torques(x), motion)
+
+    def derivative(self, z: FloatArray, u: FloatArray, nu_dot: FloatArray) -> FloatArray:
+        """d/dt of z = (q, dq, I, quaternion, nu), (19,), for the vehicle's nu_dot."""
+        x, base = z[:9], z[9:]
+        motion = self.mount.base_motion(base[:4], base[4:], self.arm.params.gravity,
+                                        self.current)
+        ddq = self.arm.forward_dynamics(x[0:3], x[3:6], self.joint_torques(x), motion,
+                                        self.mount.transform @ nu_dot)
+        di = (u - self._r * x[6:9] - self._k * x[3:6]) / self._l
+        return np.concatenate([x[3:6], ddq, di, quaternion_rate(base[:4], base[7:]), nu_dot])
+
+    def step(self, t: float, h: float, u_e: Sequence[float], quaternion: Sequence[float],
+             nu: Sequence[float], nu_dot: Sequence[float]) -> None:
+        """Advance from t to t + h (s): voltages u_e (V) held, the vehicle's attitude and
+        twist starting from the given values, its nu_dot extrapolated linearly from
+        the last two communication points (held over the first step).
+
+        Raises
+        ------
+        DivergenceError
+            If the state stops being finite; the plant then keeps its state at t.
+        """
+        if not h > 0.0:
+            raise ValueError(f"step size must be > 0, got {h}")
+        u = np.asarray(u_e, dtype=float)
+        acc = np.asarray(nu_dot, dtype=float)
+        slope = np.zeros(6)
+        if self._previous is not None and self._previous[0] < t:
+            slope = (acc - self._previous[1]) / (t - self._previous[0])
+        z = np.concatenate([self.x, _unit(quaternion), np.asarray(nu, dtype=float)])
+        n = max(1, math.ceil(h / self.params.max_step - 1e-9))
+        hs = h / n
+        f = self.derivative
+        try:
+            for j in range(n):
+                s = j * hs
+                k1 = f(z, u, acc + slope * s)
+                k2 = f(z + 0.5 * hs * k1, u, acc + slope * (s + 0.5 * hs))
+                k3 = f(z + 0.5 * hs * k2, u, acc + slope * (s + 0.5 * hs))
+                k4 = f(z + hs * k3, u, acc + slope * (s + hs))
+                z = z + (hs / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+                z[9:13] /= np.linalg.norm(z[9:13])
+        except (ValueError, OverflowError, np.linalg.LinAlgError) as exc:
+            raise DivergenceError(f"the arm's state stopped being finite during the step "
+                                  f"({exc}): the coupled system diverged") from exc
+        if not np.all(np.isfinite(z)):
+            bad = STATE_NAMES[int(np.argmin(np.isfinite(z[:9])))] if not np.all(
+                np.isfinite(z[:9])) else "the base copy"
+            raise DivergenceError(f"the arm's state is not finite after the step ({bad}): "
+                                  "the coupled system diverged")
+        self.x = [float(v) for v in z[:9]]
+        self.base = z[9:]
+        self.time = t + h
+        self._cache = None
+        self._previous = (float(t), acc)
+
+    # ------------------------------------------------------------------ outputs
+    def _base_now(self, quaternion: Sequence[float], nu: Sequence[float]) -> FloatArray:
+        if self.base is not None:
+            return self.base
+        return np.concatenate([_unit(quaternion), np.asarray(nu, dtype=float)])
+
+    def mount_dynamics(self, quaternion: Sequence[float], nu: Sequence[float]
+                       ) -> MountDynamics:
+        """The arm seen from its mount now; the inputs are used only before the first
+        step (afterwards the plant's own copy of the base)."""
+        base = self._base_now(quaternion, nu)
+        key = tuple(base)
+        if self._cache is None or self._cache[0] != key:
+            self._cache = (key, self._dynamics(self.x, base))
+        return self._cache[1]
+
+    def mount_interface(self, quaternion: Sequence[float], nu: Sequence[float]
+                        ) -> list[float]:
+        """The 21 packed values of Lambda and the 6 of b (frame 0), 27 floats."""
+        dyn = self.mount_dynamics(quaternion, nu)
+        return [*pack_symmetric(dyn.inertia), *(float(v) for v in dyn.bias)]
+
+    def interaction_wrench(self, quaternion: Sequence[float], nu: Sequence[float],
+                           nu_dot: Sequence[float]) -> list[float]:
+        """The wrench the arm exerts on the vehicle at frame 0, -(Lambda A0 + b), (6,)."""
+        dyn = self.mount_dynamics(quaternion, nu)
+        acc0 = self.mount.transform @ np.asarray(nu_dot, dtype=float)
+        return [float(v) for v in -dyn.base_wrench(acc0)]
+
+    def end_effector(self) -> list[float]:
+        """End-effector position in frame 0, (3,), m."""
+        return [float(v) for v in self.arm.end_effector(self.x[0:3])]
+
+    def end_effector_world(self, position: Sequence[float], quaternion: Sequence[float]
+                           ) -> list[float]:
+        """The end effector in the world for the vehicle's position and attitude, (3,), m."""
+        rot = quaternion_to_rotation(_unit(quaternion))
+        local = self.mount.position + self.mount.rotation @ self.arm.end_effector(self.x[0:3])
+        return [float(v) for v in np.asarray(position, dtype=float) + rot @ local]
+
+    # ------------------------------------------------------------------ state
+    def get_state(self) -> tuple[float, ...]:
+        """(time, *x, has_base, *base, has_previous, t_previous, *previous nu_dot):
+        everything that determines the plant's future, 29 floats."""
+        base = self.base if self.base is not None else np.zeros(10)
+        prev = self._previous
+        tail = (0.0, 0.0, *[0.0] * 6) if prev is None else (1.0, prev[0], *prev[1])
+        return (self.time, *self.x, 0.0 if self.base is None else 1.0,
+                *(float(v) for v in base), *(float(v) for v in tail))
+
+    def set_state(self, state: Sequence[float]) -> None:
+        """Restore a state from :meth:`get_state`."""
+        if len(state) != 29:
+            raise ValueError(f"moving-base plant state must have 29 values, got {len(state)}")
+        self.time = float(state[0])
+        self.x = [float(v) for v in state[1:10]]
+        self.base = np.array(state[11:21], dtype=float) if state[10] else None
+        self._previous = ((float(state[22]), np.array(state[23:29], dtype=float))
+                          if state[21] else None)
+        self._cache = None
+
+
+def _unit(quaternion: Sequence[float]) -> FloatArray:
+    q = np.asarray(quaternion, dtype=float)
+    norm = float(np.linalg.norm(q))
+    if not norm > 0.0:
+        raise ValueError(f"base quaternion must be non-zero, got {tuple(q)}")
+    return q / norm
