@@ -148,17 +148,26 @@ def test_model_description_matches_declaration_table(fmus, name):
 def test_model_structure_states_the_direct_feedthrough(fmus, name):
     md = read_model_description(str(fmus[name]))
     decl = COMPONENTS[name]
-    inputs = {md.modelVariables[k] for k, v in enumerate(decl.variables)
-              if v.causality == "input"}
-    params = {md.modelVariables[k] for k, v in enumerate(decl.variables)
-              if v.causality == "parameter"}
+    params = {v.name for v in decl.variables if v.causality == "parameter"}
+    declared = decl.by_name()
     assert [u.variable.name for u in md.outputs] == decl.names("output")
     assert [u.variable.name for u in md.initialUnknowns] == decl.names("output")
     for unknown in md.outputs:
-        assert set(unknown.dependencies) == (inputs if decl.direct_feedthrough else set())
+        assert {d.name for d in unknown.dependencies} == set(
+            declared[unknown.variable.name].depends)
     for unknown in md.initialUnknowns:
-        expected = params | (inputs if decl.direct_feedthrough else set())
-        assert set(unknown.dependencies) == expected
+        v = declared[unknown.variable.name]
+        assert {d.name for d in unknown.dependencies} == (
+            params | set(v.depends) | set(v.initial_depends))
+    # The controllers' outputs depend on every input; the states' on none.
+    every = set(decl.names("input"))
+    if name in ("NNController", "PDController"):
+        assert all(set(declared[o].depends) == every for o in decl.names("output"))
+    if name in ("JointTrajectory", "VehicleController"):
+        assert not decl.direct_feedthrough
+    if name == "Vehicle":
+        assert {o for o in decl.names("output") if declared[o].depends} == {
+            f"nu_dot[{k}]" for k in range(1, 7)}
 
 
 def test_base_units_of_fmi_unit_strings():
@@ -312,7 +321,8 @@ def test_closed_loop_of_fmus_equals_in_process_loop(unzipped, controller):
     ctrl = Instance(controller, unzipped[controller], "ctrl")
     for inst in (plant, traj, ctrl):
         inst.init()
-    p_out, t_out = _outputs("UvmsArm"), _outputs("JointTrajectory")
+    # The fixed-base plant's outputs that the in-process loop records.
+    p_out, t_out = closed_loop.PLANT_OUTPUTS, _outputs("JointTrajectory")
     c_in = COMPONENTS[controller].names("input")
     c_out = closed_loop.NN_OUTPUTS if controller == "NNController" else closed_loop.PD_OUTPUTS
     n = 200

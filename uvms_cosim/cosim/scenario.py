@@ -254,8 +254,7 @@ def builtin_model_info(name: str) -> ModelInfo:
     for vr, v in enumerate(decl.variables):
         variables[v.name] = VariableInfo(v.name, v.type, v.causality, v.variability, vr,
                                          v.unit or None, v.start)
-    none: frozenset[str] = frozenset()
-    deps = {n: (None if decl.direct_feedthrough else none) for n in decl.names("output")}
+    deps = {v.name: frozenset(v.depends) for v in decl.variables if v.causality == "output"}
     return ModelInfo(name, name, "", variables, deps)
 
 

@@ -10,17 +10,23 @@ from collections.abc import Mapping
 
 from ..model.antiwindup import SaturationAwareNNController
 from ..model.controllers import NNController, PDController
+from ..model.moving_base_plant import MovingBasePlant
 from ..model.parameters import (
     ArmParameters,
     DisturbanceParameters,
     MotorParameters,
+    MountParameters,
     NNParameters,
     PDParameters,
     PlantParameters,
+    StationKeepingParameters,
     TrajectoryParameters,
+    VehicleParameters,
 )
 from ..model.plant import UvmsPlant
+from ..model.station_keeping import StationKeepingController
 from ..model.trajectory import SinusoidalTrajectory
+from ..model.vehicle_plant import VehiclePlant
 from .declarations import COMPONENTS, Value
 
 
@@ -41,8 +47,36 @@ def parameter_values(component: str, overrides: Mapping[str, Value] | None = Non
     return values
 
 
-def _vec(values: Mapping[str, Value], name: str) -> tuple[float, float, float]:
-    return tuple(float(values[f"{name}[{k}]"]) for k in (1, 2, 3))
+def _vec(values: Mapping[str, Value], name: str, n: int = 3) -> tuple[float, ...]:
+    return tuple(float(values[f"{name}[{k}]"]) for k in range(1, n + 1))
+
+
+def mount_parameters(values: Mapping[str, Value]) -> MountParameters:
+    """MountParameters from ``mount_position`` and ``mount_rpy``."""
+    return MountParameters(position=_vec(values, "mount_position"),
+                           rpy=_vec(values, "mount_rpy"))
+
+
+def vehicle_parameters(values: Mapping[str, Value]) -> VehicleParameters:
+    """VehicleParameters from the Vehicle parameter values."""
+    return VehicleParameters(
+        mass=float(values["mass"]), inertia=_vec(values, "inertia"),
+        r_g=_vec(values, "r_g"), r_b=_vec(values, "r_b"), volume=float(values["volume"]),
+        rho=float(values["rho"]), gravity=float(values["gravity"]),
+        added_mass=_vec(values, "added_mass", 6),
+        linear_damping=_vec(values, "linear_damping", 6),
+        quadratic_damping=_vec(values, "quadratic_damping", 6),
+        current=_vec(values, "current"),
+    )
+
+
+def station_keeping_parameters(values: Mapping[str, Value]) -> StationKeepingParameters:
+    """StationKeepingParameters from the VehicleController parameter values."""
+    return StationKeepingParameters(
+        position_d=_vec(values, "position_d"), rpy_d=_vec(values, "rpy_d"),
+        kp=_vec(values, "kp", 6), ki=_vec(values, "ki", 6), kd=_vec(values, "kd", 6),
+        tau_max=_vec(values, "tau_max", 6),
+    )
 
 
 def arm_motor_parameters(values: Mapping[str, Value], prefix: str = ""):
@@ -113,7 +147,16 @@ def build(component: str, overrides: Mapping[str, Value] | None = None):
     """
     values = parameter_values(component, overrides)
     if component == "UvmsArm":
+        if bool(values["moving_base"]):
+            return MovingBasePlant(plant_parameters(values), mount_parameters(values),
+                                   _vec(values, "current"))
         return UvmsPlant(plant_parameters(values))
+    if component == "Vehicle":
+        return VehiclePlant(vehicle_parameters(values), mount_parameters(values),
+                            _vec(values, "position0"), _vec(values, "rpy0"),
+                            float(values["max_step"]))
+    if component == "VehicleController":
+        return StationKeepingController(station_keeping_parameters(values))
     if component == "JointTrajectory":
         return SinusoidalTrajectory(trajectory_parameters(values))
     if component == "NNController":

@@ -9,16 +9,19 @@ defaults of the parameter dataclasses, so that a default is written only once.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..model.parameters import (
     ArmParameters,
     DisturbanceParameters,
     MotorParameters,
+    MountParameters,
     NNParameters,
     PDParameters,
     PlantParameters,
+    StationKeepingParameters,
     TrajectoryParameters,
+    VehicleParameters,
 )
 
 Value = float | int | bool
@@ -36,6 +39,9 @@ class Variable:
     unit : SI unit in FMI notation ("" when dimensionless).
     description : one line for modelDescription.xml and the readme.
     start : start value (inputs and parameters); outputs have none.
+    depends : for an output, the inputs it depends on at the same instant.
+    initial_depends : for an output, the inputs it depends on in initialization mode
+        besides ``depends``.
     """
 
     name: str
@@ -44,6 +50,8 @@ class Variable:
     unit: str
     description: str
     start: Value | None = None
+    depends: tuple[str, ...] = ()
+    initial_depends: tuple[str, ...] = ()
 
     @property
     def variability(self) -> str:
@@ -68,8 +76,8 @@ class Component:
 
     @property
     def direct_feedthrough(self) -> bool:
-        """True when the outputs depend on the inputs at the same instant."""
-        return self.name in ("NNController", "PDController")
+        """True when some output depends on an input at the same instant."""
+        return any(v.depends for v in self.variables if v.causality == "output")
 
 
 def _vector(
@@ -85,6 +93,35 @@ def _vector(
 
 def _real(name: str, causality: str, unit: str, description: str, start=None) -> list[Variable]:
     return [Variable(name, "Real", causality, unit, description, start)]
+
+
+def _names(name: str, n: int) -> tuple[str, ...]:
+    return tuple(f"{name}[{k}]" for k in range(1, n + 1))
+
+
+def _series(name: str, causality: str, units: tuple[str, ...], labels: tuple[str, ...],
+            description: str, start=None, depends: tuple[str, ...] = (),
+            initial_depends: tuple[str, ...] = ()) -> list[Variable]:
+    """A vector ``name[1..n]`` with a unit and a label per element."""
+    out = []
+    for k, (unit, label) in enumerate(zip(units, labels)):
+        value = None if start is None else float(start[k])
+        out.append(Variable(f"{name}[{k + 1}]", "Real", causality, unit,
+                            f"{description}, {label}", value, depends, initial_depends))
+    return out
+
+
+_AXES6 = ("surge x", "sway y", "heave z", "roll", "pitch", "yaw")
+_XYZ = ("x", "y", "z")
+_RPY = ("roll", "pitch", "yaw")
+_QUAT = ("w", "x", "y", "z")
+_SYMMETRIC = tuple(f"({i}, {j})" for i in range(1, 7) for j in range(i, 7))
+_SYMMETRIC_UNITS = tuple("kg" if j <= 3 else "kg.m" if i <= 3 else "kg.m2"
+                         for i in range(1, 7) for j in range(i, 7))
+
+
+def _units6(linear: str, angular: str) -> tuple[str, ...]:
+    return (linear,) * 3 + (angular,) * 3
 
 
 def _param_vector(name, unit, description, start) -> list[Variable]:
@@ -120,13 +157,37 @@ def _arm_motor_parameters(prefix: str, arm: ArmParameters, motor: MotorParameter
 def _uvms_arm() -> Component:
     plant = PlantParameters()
     d = DisturbanceParameters()
+    mount = MountParameters()
+    base_pose = (*_names("base_position", 3), *_names("base_quaternion", 4))
+    base_motion = (*_names("base_quaternion", 4), *_names("base_nu", 6))
     variables = [
         *_vector("u_e", "input", "V", "Armature voltage", (0.0, 0.0, 0.0)),
+        *_series("base_position", "input", ("m",) * 3, _XYZ,
+                 "Vehicle position in the world (moving base)", (0.0,) * 3),
+        *_series("base_quaternion", "input", ("",) * 4, _QUAT,
+                 "Vehicle attitude quaternion (moving base)", (1.0, 0.0, 0.0, 0.0)),
+        *_series("base_nu", "input", _units6("m/s", "rad/s"), _AXES6,
+                 "Vehicle body velocity nu (moving base)", (0.0,) * 6),
+        *_series("base_nu_dot", "input", _units6("m/s2", "rad/s2"), _AXES6,
+                 "Vehicle body acceleration (moving base)", (0.0,) * 6),
         *_vector("q", "output", "rad", "Joint angle"),
         *_vector("dq", "output", "rad/s", "Joint rate"),
         *_vector("i", "output", "A", "Armature current"),
         *_vector("ee", "output", "m", "End-effector position in frame 0"),
         *_vector("w", "output", "N.m", "External disturbance torque of eq. 2"),
+        *_series("mount_inertia", "output", _SYMMETRIC_UNITS, _SYMMETRIC,
+                 "Apparent inertia Lambda of the arm at frame 0, upper triangle "
+                 "(moving base; 0 on a fixed base)", initial_depends=base_motion),
+        *_series("mount_bias", "output", _units6("N", "N.m"), _AXES6,
+                 "Bias wrench b at frame 0: the base pushes the arm with Lambda A0 + b "
+                 "(moving base; 0 on a fixed base)", initial_depends=base_motion),
+        *_series("mount_wrench", "output", _units6("N", "N.m"), _AXES6,
+                 "Wrench of the arm on the vehicle at frame 0, -(Lambda A0 + b) "
+                 "(moving base; 0 on a fixed base)",
+                 depends=(*base_motion, *_names("base_nu_dot", 6))),
+        *_series("ee_world", "output", ("m",) * 3, _XYZ,
+                 "End-effector position in the world (frame 0 on a fixed base)",
+                 depends=base_pose),
         *_arm_motor_parameters("", plant.arm, plant.motor, "Plant"),
         *_real("w_min", "parameter", "N.m", "Lower bound of the interaction torque", d.w_min),
         *_real("w_max", "parameter", "N.m", "Upper bound of the interaction torque", d.w_max),
@@ -140,6 +201,15 @@ def _uvms_arm() -> Component:
         *_param_vector("dq0", "rad/s", "Initial joint rate", plant.dq0),
         *_param_vector("i0", "A", "Initial armature current", plant.i0),
         *_real("max_step", "parameter", "s", "Largest internal RK4 step", plant.max_step),
+        Variable("moving_base", "Boolean", "parameter", "",
+                 "Arm on a moving vehicle (base_* inputs, mount_* outputs); false: the "
+                 "paper's fixed base", False),
+        *_series("mount_position", "parameter", ("m",) * 3, _XYZ,
+                 "Origin of frame 0 in the vehicle's body frame (moving base)", mount.position),
+        *_series("mount_rpy", "parameter", ("rad",) * 3, _RPY,
+                 "Attitude of frame 0 in the vehicle's body frame (moving base)", mount.rpy),
+        *_series("current", "parameter", ("m/s",) * 3, _XYZ,
+                 "Ocean current in the world frame (moving base)", (0.0,) * 3),
     ]
     return Component(
         "UvmsArm",
@@ -167,6 +237,92 @@ def _joint_trajectory() -> Component:
         "Reference joint trajectory q_d = offset + amplitude sin(omega t + phase)",
         tuple(variables),
     )
+
+
+def _vehicle() -> Component:
+    v = VehicleParameters()
+    mount = MountParameters()
+    load = (*_names("tau", 6), *_names("mount_inertia", 21), *_names("mount_bias", 6))
+    variables = [
+        *_series("tau", "input", _units6("N", "N.m"), _AXES6,
+                 "Thrust wrench about the body origin, body axes", (0.0,) * 6),
+        *_series("mount_inertia", "input", _SYMMETRIC_UNITS, _SYMMETRIC,
+                 "Apparent inertia Lambda of the arm at the mount (frame 0), upper triangle",
+                 (0.0,) * 21),
+        *_series("mount_bias", "input", _units6("N", "N.m"), _AXES6,
+                 "Bias wrench b of the arm at the mount (frame 0)", (0.0,) * 6),
+        *_series("position", "output", ("m",) * 3, _XYZ, "Position of the body origin, world"),
+        *_series("quaternion", "output", ("",) * 4, _QUAT, "Attitude quaternion, body to world"),
+        *_series("nu", "output", _units6("m/s", "rad/s"), _AXES6, "Body velocity nu"),
+        *_series("nu_dot", "output", _units6("m/s2", "rad/s2"), _AXES6,
+                 "Body acceleration d nu/dt", depends=load),
+        *_real("mass", "parameter", "kg", "Vehicle mass", v.mass),
+        *_series("inertia", "parameter", ("kg.m2",) * 3, ("Ixx", "Iyy", "Izz"),
+                 "Principal moment of inertia about the centre of gravity", v.inertia),
+        *_series("r_g", "parameter", ("m",) * 3, _XYZ, "Centre of gravity, body frame", v.r_g),
+        *_series("r_b", "parameter", ("m",) * 3, _XYZ, "Centre of buoyancy, body frame", v.r_b),
+        *_real("volume", "parameter", "m3", "Displaced volume", v.volume),
+        *_real("rho", "parameter", "kg/m3", "Water density", v.rho),
+        *_real("gravity", "parameter", "m/s2", "Gravitational acceleration", v.gravity),
+        *_series("added_mass", "parameter", _units6("kg", "kg.m2"), _AXES6,
+                 "Added mass, diagonal", v.added_mass),
+        *_series("linear_damping", "parameter", _units6("N.s/m", "N.m.s/rad"), _AXES6,
+                 "Linear damping, diagonal", v.linear_damping),
+        *_series("quadratic_damping", "parameter", _units6("N.s2/m2", "N.m.s2/rad2"), _AXES6,
+                 "Quadratic damping, diagonal", v.quadratic_damping),
+        *_series("current", "parameter", ("m/s",) * 3, _XYZ,
+                 "Ocean current in the world frame", v.current),
+        *_series("mount_position", "parameter", ("m",) * 3, _XYZ,
+                 "Origin of the arm's frame 0 in the body frame", mount.position),
+        *_series("mount_rpy", "parameter", ("rad",) * 3, _RPY,
+                 "Attitude of the arm's frame 0 in the body frame", mount.rpy),
+        *_series("position0", "parameter", ("m",) * 3, _XYZ, "Start position, world", (0.0,) * 3),
+        *_series("rpy0", "parameter", ("rad",) * 3, _RPY, "Start attitude", (0.0,) * 3),
+        *_real("max_step", "parameter", "s", "Largest internal RK4 step", 1e-3),
+    ]
+    return Component(
+        "Vehicle",
+        "6-DOF underwater vehicle (rigid body, added mass, linear and quadratic damping, "
+        "restoring forces, ocean current) carrying an arm through its mount interface",
+        tuple(variables),
+    )
+
+
+def _vehicle_controller() -> Component:
+    k = StationKeepingParameters()
+    variables = [
+        *_series("position", "input", ("m",) * 3, _XYZ, "Measured position, world", (0.0,) * 3),
+        *_series("quaternion", "input", ("",) * 4, _QUAT, "Measured attitude quaternion",
+                 (1.0, 0.0, 0.0, 0.0)),
+        *_series("nu", "input", _units6("m/s", "rad/s"), _AXES6, "Measured body velocity",
+                 (0.0,) * 6),
+        *_series("tau", "output", _units6("N", "N.m"), _AXES6,
+                 "Thrust wrench command, body axes"),
+        *_series("position_d", "parameter", ("m",) * 3, _XYZ, "Position to hold, world",
+                 k.position_d),
+        *_series("rpy_d", "parameter", ("rad",) * 3, _RPY, "Attitude to hold", k.rpy_d),
+        *_series("kp", "parameter", _units6("N/m", "N.m/rad"), _AXES6, "Proportional gain",
+                 k.kp),
+        *_series("ki", "parameter", _units6("N/m.s", "N.m/rad.s"), _AXES6,
+                 "Integral gain", k.ki),
+        *_series("kd", "parameter", _units6("N.s/m", "N.m.s/rad"), _AXES6, "Derivative gain",
+                 k.kd),
+        *_series("tau_max", "parameter", _units6("N", "N.m"), _AXES6,
+                 "Thrust limit |tau| <= tau_max (0: no limit)", k.tau_max),
+    ]
+    return Component(
+        "VehicleController",
+        "Station keeping: PID on the pose error in body axes, per-axis thrust limits, "
+        "one sample of computation delay",
+        tuple(variables),
+    )
+
+
+def _feedthrough(variables: list[Variable]) -> tuple[Variable, ...]:
+    """The variables with every output depending on every input (direct feedthrough)."""
+    inputs = tuple(v.name for v in variables if v.causality == "input")
+    return tuple(replace(v, depends=inputs) if v.causality == "output" else v
+                 for v in variables)
 
 
 def _controller_inputs(with_current: bool, with_acceleration: bool) -> list[Variable]:
@@ -214,7 +370,7 @@ def _nn_controller() -> Component:
         "NNController",
         "Lyapunov-designed robust NN controller of the UVMS manipulator (seed paper, "
         "eqs. 5, 6, 13, 14, 16, 17)",
-        tuple(variables),
+        _feedthrough(variables),
     )
 
 
@@ -228,10 +384,11 @@ def _pd_controller() -> Component:
         *_real("u_max", "parameter", "V", "Supply limit |u_e| <= u_max (0: no limit)", p.u_max),
     ]
     return Component("PDController", "PD joint controller u_e = lambda1 de + lambda2 e (eq. 22)",
-                     tuple(variables))
+                     _feedthrough(variables))
 
 
 COMPONENTS: dict[str, Component] = {
-    c.name: c for c in (_uvms_arm(), _joint_trajectory(), _nn_controller(), _pd_controller())
+    c.name: c for c in (_uvms_arm(), _joint_trajectory(), _nn_controller(), _pd_controller(),
+                        _vehicle(), _vehicle_controller())
 }
 """Every FMU of the project by model name."""

@@ -106,22 +106,22 @@ def _unit_definitions(component: Component) -> ET.Element:
 
 def _model_structure(component: Component) -> ET.Element:
     index = {v.name: k for k, v in enumerate(component.variables, start=1)}
-    inputs = [index[n] for n in component.names("input")]
     params = [index[n] for n in component.names("parameter")]
-    outputs = [index[n] for n in component.names("output")]
-    feedthrough = inputs if component.direct_feedthrough else []
+    outputs = [v for v in component.variables if v.causality == "output"]
     node = ET.Element("ModelStructure")
     outputs_node = ET.SubElement(node, "Outputs")
-    for k in outputs:
+    for v in outputs:
         # dependencies="" states that the output depends on no input at all.
-        ET.SubElement(outputs_node, "Unknown", index=str(k),
-                      dependencies=" ".join(map(str, feedthrough)))
+        ET.SubElement(outputs_node, "Unknown", index=str(index[v.name]),
+                      dependencies=" ".join(str(index[n]) for n in v.depends))
     # In co-simulation the initial unknowns are the outputs with initial="calculated";
-    # their knowns are the parameters and, with direct feedthrough, the inputs.
+    # their knowns are the parameters and the inputs they depend on (at the same
+    # instant, or in initialization mode only).
     initial_node = ET.SubElement(node, "InitialUnknowns")
-    for k in outputs:
-        ET.SubElement(initial_node, "Unknown", index=str(k),
-                      dependencies=" ".join(map(str, sorted(feedthrough + params))))
+    for v in outputs:
+        knowns = {index[n] for n in (*v.depends, *v.initial_depends)} | set(params)
+        ET.SubElement(initial_node, "Unknown", index=str(index[v.name]),
+                      dependencies=" ".join(map(str, sorted(knowns))))
     return node
 
 

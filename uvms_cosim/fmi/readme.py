@@ -62,6 +62,33 @@ Eq. 22 of the seed paper, with e = q_d - q:
     u_e = lambda1 de + lambda2 e   (clipped to |u_e| <= u_max when u_max > 0)
 
 u_e depends on the inputs at the same instant (direct feedthrough).""",
+    "Vehicle": """\
+State eta = (p, q) (world position of the body origin, attitude quaternion w, x, y, z)
+and nu = (v, w) (body velocity), world z up, body x forward, y to port, z up:
+
+    (M_RB + M_A + X^T Lambda X) nu_dot = tau - C_RB(nu) nu - C_A(nu_r) nu_r
+                                         - D(nu_r) nu_r - g(eta) - X^T b
+    p_dot = R(q) v,  q_dot = 1/2 q (0, w),  nu_r = nu - (R^T v_c, 0)
+
+D = D_l + D_q |nu_r| (diagonal), g the restoring wrench of weight m g at r_g and
+buoyancy rho g V at r_b; X maps a body twist to the arm's frame 0 at the mount
+(`mount_position`, `mount_rpy`), Lambda (21 upper-triangle values) and b are the
+arm's mount interface: the arm's wrench on the vehicle is -(Lambda X nu_dot + b).
+The defaults are the `rexrov` preset; `docs/model.md` gives the `bluerov2-heavy`
+values and the sources. Fixed-step RK4 (at most `max_step`); tau is held over a
+step and the mount interface extrapolated linearly from the last two communication
+points (held over the first step). nu_dot depends on the inputs at the same
+instant; the pose and nu do not.""",
+    "VehicleController": """\
+A PID on the pose error in body axes, sampled at each communication point t_k:
+
+    e = (R(q)^T (position_d - p), rotation vector of q^-1 q_d)
+    tau = sat(kp e + ki integral(e) - kd nu),  |tau_j| <= tau_max_j (0: no limit)
+
+The thrust computed from the inputs of t_k is the output from t_k + h on (one
+sample of computation delay), so the output never depends on the inputs at the same
+instant. The integral stops on an axis that saturates in the direction of its
+error.""",
 }
 
 
@@ -94,6 +121,15 @@ def _procedure(name: str) -> list[str]:
             "band interpolated between sparser rows.")
     elif name == "JointTrajectory":
         steps.append("No inputs: the outputs are functions of the communication point.")
+    elif name == "Vehicle":
+        steps.append(
+            "The pose and nu depend on the state only; nu_dot is computed from the state "
+            "at t_(k+1) and the inputs of t_k, which the FMU holds until the importer "
+            "sets new ones.")
+    elif name == "VehicleController":
+        steps.append(
+            "The output at t_(k+1) is the thrust computed in the step from t_k, from the "
+            "inputs of t_k: no direct feedthrough.")
     else:
         steps.append(
             "Direct feedthrough: the row at t_(k+1) is computed from the state at "

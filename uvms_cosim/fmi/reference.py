@@ -54,7 +54,9 @@ def _vec(name: str) -> list[str]:
 def input_table(name: str) -> tuple[list[str], np.ndarray]:
     """(input names, rows of [time, inputs...]) of the reference input of FMU ``name``.
 
-    UvmsArm gets armature voltages that move every joint; the controllers get the
+    UvmsArm gets armature voltages that move every joint (on the fixed base); the
+    Vehicle a thrust and an arm's interface in every axis; the VehicleController a
+    drifting pose; the joint controllers get the
     default reference trajectory with a decaying, oscillating tracking error and
     currents of the right size, so that every term of the control laws is exercised.
     """
@@ -65,6 +67,33 @@ def input_table(name: str) -> tuple[list[str], np.ndarray]:
     if name == "UvmsArm":
         for j, (mean, amp) in enumerate(((120.0, 60.0), (40.0, 30.0), (15.0, 10.0))):
             columns[f"u_e[{j + 1}]"] = mean + amp * np.sin(2.0 * math.pi * t + j)
+        # The paper's fixed base ignores the vehicle's inputs: their start values.
+        for v in component.variables:
+            if v.causality == "input" and v.name.startswith("base_"):
+                columns[v.name] = np.full(t.shape, float(v.start))
+    elif name == "Vehicle":
+        # Thrust in every axis, and the interface of an arm whose inertia and bias
+        # change over the run (a constant rigid body plus a slow oscillation).
+        for j, amp in enumerate((400.0, -300.0, 600.0, 150.0, -200.0, 100.0)):
+            columns[f"tau[{j + 1}]"] = amp * np.sin(2.0 * math.pi * t + 0.5 * j)
+        lam = np.diag([4.0, 4.0, 4.0, 3.0, 3.0, 0.5])
+        lam[0, 4] = lam[4, 0] = 2.0
+        lam[1, 3] = lam[3, 1] = -2.0
+        packed = [lam[i, j] for i in range(6) for j in range(i, 6)]
+        for k, value in enumerate(packed):
+            columns[f"mount_inertia[{k + 1}]"] = value * (1.0 + 0.2 * np.sin(3.0 * t))
+        for j, amp in enumerate((20.0, 10.0, -39.0, 5.0, -8.0, 3.0)):
+            columns[f"mount_bias[{j + 1}]"] = amp * np.cos(4.0 * t + j)
+    elif name == "VehicleController":
+        # A vehicle drifting off its station and rolling, pitching and yawing.
+        for j, amp in enumerate((0.3, -0.2, 0.5)):
+            columns[f"position[{j + 1}]"] = amp * np.sin(1.5 * t + j)
+        half = 0.5 * np.array([0.1, -0.05, 0.2])[None, :] * np.sin(2.0 * t)[:, None]
+        quat = np.column_stack([np.cos(np.linalg.norm(half, axis=1)), np.sin(half)])
+        for j in range(4):
+            columns[f"quaternion[{j + 1}]"] = quat[:, j]
+        for j, amp in enumerate((0.2, -0.1, 0.3, 0.05, -0.04, 0.1)):
+            columns[f"nu[{j + 1}]"] = amp * np.cos(1.5 * t + j)
     else:
         trajectory = build("JointTrajectory")
         # (3 signals, 11 times, 3 joints)
@@ -83,6 +112,12 @@ def input_table(name: str) -> tuple[list[str], np.ndarray]:
     return names, rows
 
 
+def _load(u: dict[str, float]) -> tuple[list[float], list[float], list[float]]:
+    """(tau, mount_inertia, mount_bias) of the Vehicle's inputs."""
+    return tuple([u[f"{s}[{k}]"] for k in range(1, n + 1)]
+                 for s, n in (("tau", 6), ("mount_inertia", 21), ("mount_bias", 6)))
+
+
 def inputs_at(rows: np.ndarray, t: float) -> list[float]:
     """The inputs at time t: linear interpolation of the table ``rows``."""
     return [float(np.interp(t, rows[:, 0], rows[:, j])) for j in range(1, rows.shape[1])]
@@ -96,12 +131,19 @@ def reference_result(name: str) -> tuple[list[str], np.ndarray]:
     out_names = component.names("output")
     core = build(name)
     n = ROWS - 1
-    if name == "UvmsArm":
+    if name in ("UvmsArm", "Vehicle"):
         core.reset(START_TIME)
 
     def outputs(t: float, u: dict[str, float]) -> list[float]:
         if name == "UvmsArm":
-            return [*core.x, *core.end_effector(), *core.external_torque()]
+            ee = core.end_effector()
+            # Fixed base: no mount interface, and frame 0 is the world.
+            return [*core.x, *ee, *core.external_torque(), *[0.0] * 33, *ee]
+        if name == "Vehicle":
+            acc = core.acceleration(*_load(u))
+            return [*(float(v) for v in core.x), *(float(v) for v in acc)]
+        if name == "VehicleController":
+            return core.output()
         if name == "JointTrajectory":
             q_d, dq_d, ddq_d = core.evaluate(t)
             return [*q_d, *dq_d, *ddq_d, *core.end_effector(q_d)]
@@ -124,6 +166,11 @@ def reference_result(name: str) -> tuple[list[str], np.ndarray]:
         u = inputs(t)
         if name == "UvmsArm":
             core.step(t, STEP_SIZE, [u[x] for x in _vec("u_e")])
+        elif name == "Vehicle":
+            core.step(t, STEP_SIZE, *_load(u))
+        elif name == "VehicleController":
+            core.step(STEP_SIZE, *([u[f"{s}[{k}]"] for k in range(1, n + 1)]
+                                   for s, n in (("position", 3), ("quaternion", 4), ("nu", 6))))
         elif name != "JointTrajectory":
             outputs(t, u)  # sets the errors of t_k, which the step holds
             core.step(STEP_SIZE)

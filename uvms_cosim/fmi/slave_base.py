@@ -1,4 +1,4 @@
-"""The pythonfmu slaves of the four FMUs, written once over the declaration table.
+"""The pythonfmu slaves of the FMUs, written once over the declaration table.
 
 Each FMU's slave module (``fmus/<Name>/<name>_slave.py``) only names one of the
 classes below. Everything an FMU exposes comes from ``declarations.COMPONENTS``:
@@ -43,6 +43,7 @@ from pythonfmu.enums import Fmi2Status
 from .. import __version__
 from ..model.antiwindup import SaturationAwareNNController
 from ..model.divergence import DivergenceError
+from ..model.moving_base_plant import MovingBasePlant
 from .components import build
 from .declarations import COMPONENTS, Component
 
@@ -401,22 +402,51 @@ class ComponentSlave(Fmi2Slave):
 
 
 class PlantSlave(ComponentSlave):
-    """UvmsArm: outputs from the plant state at the current time; no feedthrough."""
+    """UvmsArm: outputs from the plant state at the current time.
+
+    On the paper's fixed base no output depends on the inputs and the mount outputs
+    are zero. On a moving base the mount interface comes from the plant's state (its
+    copy of the base motion), the interaction wrench and the world end effector from
+    the vehicle's inputs at the same instant.
+    """
 
     component_name = "UvmsArm"
-    OUTPUTS = tuple(f"{s}[{k}]" for s in ("q", "dq", "i", "ee", "w") for k in (1, 2, 3))
+    OUTPUTS = (*(f"{s}[{k}]" for s in ("q", "dq", "i", "ee", "w") for k in (1, 2, 3)),
+               *(f"mount_inertia[{k}]" for k in range(1, 22)),
+               *(f"{s}[{k}]" for s in ("mount_bias", "mount_wrench") for k in range(1, 7)),
+               *(f"ee_world[{k}]" for k in (1, 2, 3)))
+    _FIXED_MOUNT = (0.0,) * 33
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._u_slice = _block(self.index, [f"u_e[{k}]" for k in (1, 2, 3)], "u_e")
+        self._base_slices = tuple(
+            _block(self.index, [f"{name}[{k}]" for k in range(1, n + 1)], name)
+            for name, n in (("base_position", 3), ("base_quaternion", 4), ("base_nu", 6),
+                            ("base_nu_dot", 6)))
 
     def _compute_outputs(self, plant) -> list[float]:
-        return [*plant.x, *plant.end_effector(), *plant.external_torque()]
+        if isinstance(plant, MovingBasePlant):
+            values = self._values
+            position, quat, nu, nu_dot = (values[s] for s in self._base_slices)
+            return [*plant.x, *plant.end_effector(), 0.0, 0.0, 0.0,
+                    *plant.mount_interface(quat, nu),
+                    *plant.interaction_wrench(quat, nu, nu_dot),
+                    *plant.end_effector_world(position, quat)]
+        ee = plant.end_effector()
+        return [*plant.x, *ee, *plant.external_torque(), *self._FIXED_MOUNT, *ee]
 
     def _advance(self, plant, t: float, h: float) -> None:
-        plant.step(t, h, self._values[self._u_slice])
+        if isinstance(plant, MovingBasePlant):
+            values = self._values
+            _, quat, nu, nu_dot = (values[s] for s in self._base_slices)
+            plant.step(t, h, values[self._u_slice], quat, nu, nu_dot)
+        else:
+            plant.step(t, h, self._values[self._u_slice])
 
     def _restart_core(self, plant) -> None:
+        # Only on a moving base do outputs depend on the inputs at the same instant.
+        self._feedthrough = isinstance(plant, MovingBasePlant)
         plant.reset(self._start_time)
 
     def _core_state(self, plant) -> list[float]:
@@ -424,6 +454,70 @@ class PlantSlave(ComponentSlave):
 
     def _set_core_state(self, plant, state: list[float]) -> None:
         plant.set_state(state)
+
+
+class VehicleSlave(ComponentSlave):
+    """Vehicle: pose and velocity from the state; the acceleration from the state and
+    the inputs at the same instant (thrust and the arm's mount interface)."""
+
+    component_name = "Vehicle"
+    OUTPUTS = (*(f"position[{k}]" for k in (1, 2, 3)),
+               *(f"quaternion[{k}]" for k in (1, 2, 3, 4)),
+               *(f"{s}[{k}]" for s in ("nu", "nu_dot") for k in range(1, 7)))
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._load_slices = tuple(
+            _block(self.index, [f"{name}[{k}]" for k in range(1, n + 1)], name)
+            for name, n in (("tau", 6), ("mount_inertia", 21), ("mount_bias", 6)))
+
+    def _compute_outputs(self, vehicle) -> list[float]:
+        values = self._values
+        tau, inertia, bias = (values[s] for s in self._load_slices)
+        return [*(float(v) for v in vehicle.x),
+                *(float(v) for v in vehicle.acceleration(tau, inertia, bias))]
+
+    def _advance(self, vehicle, t: float, h: float) -> None:
+        values = self._values
+        vehicle.step(t, h, *(values[s] for s in self._load_slices))
+
+    def _restart_core(self, vehicle) -> None:
+        vehicle.reset(self._start_time)
+
+    def _core_state(self, vehicle) -> list[float]:
+        return list(vehicle.get_state())
+
+    def _set_core_state(self, vehicle, state: list[float]) -> None:
+        vehicle.set_state(state)
+
+
+class VehicleControllerSlave(ComponentSlave):
+    """VehicleController: the thrust of the last sample; each step samples the inputs."""
+
+    component_name = "VehicleController"
+    OUTPUTS = tuple(f"tau[{k}]" for k in range(1, 7))
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._measured = tuple(
+            _block(self.index, [f"{name}[{k}]" for k in range(1, n + 1)], name)
+            for name, n in (("position", 3), ("quaternion", 4), ("nu", 6)))
+
+    def _compute_outputs(self, controller) -> list[float]:
+        return controller.output()
+
+    def _advance(self, controller, t: float, h: float) -> None:
+        values = self._values
+        controller.step(h, *(values[s] for s in self._measured))
+
+    def _restart_core(self, controller) -> None:
+        controller.reset()
+
+    def _core_state(self, controller) -> list[float]:
+        return list(controller.get_state())
+
+    def _set_core_state(self, controller, state: list[float]) -> None:
+        controller.set_state(state)
 
 
 class TrajectorySlave(ComponentSlave):

@@ -69,9 +69,12 @@ EXERCISE_PARAMETERS: dict[str, dict[str, float | int]] = {
     "JointTrajectory": {"omega[1]": 3.0},
     "NNController": {"seed": 5, "hidden": 8},
     "PDController": {"lambda1": 250.0},
+    "Vehicle": {"mass": 1500.0, "current[1]": 0.3, "rpy0[1]": 0.1, "mount_position[1]": 0.5},
+    "VehicleController": {"kp[1]": 900.0, "tau_max[3]": 100.0},
 }
 """Parameters of the built-in FMUs that make a run of some 60 ms exercise their whole
-state: the plant's pulse falls inside it and its interaction torque changes often."""
+state: the plant's pulse falls inside it and its interaction torque changes often; the
+vehicle moves in a current from a tilted start, the controller saturates in heave."""
 
 INVALID_PARAMETERS: dict[str, list[dict[str, float | int]]] = {
     "UvmsArm": [{"m[1]": 0.0}, {"l[1]": 0.0}, {"w_min": 10.0, "w_max": 5.0}, {"strips": 0},
@@ -79,6 +82,8 @@ INVALID_PARAMETERS: dict[str, list[dict[str, float | int]]] = {
     "NNController": [{"hidden": 0}, {"u_max": -1.0}],
     "PDController": [{"u_max": -1.0}],
     "JointTrajectory": [{"l[1]": 0.0}],
+    "Vehicle": [{"mass": 0.0}, {"inertia[2]": -1.0}, {"max_step": 0.0}],
+    "VehicleController": [{"tau_max[1]": -1.0}],
 }
 """Physically invalid parameter values of the built-in FMUs; the message must name the
 first variable of each set."""
