@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from .moving_base import Mount, MovingBaseArm
+from .parameters import MotorParameters
 from .spatial import FloatArray
 from .vehicle import VehicleModel
 
@@ -80,3 +81,47 @@ class VehicleArmSystem:
         x = np.asarray(x, dtype=float)
         rot, origin = self.mount.world_pose(x[:13])
         return origin + rot @ self.arm.end_effector(x[13:16])
+
+
+class MotorizedSystem:
+    """The coupled system with the arm's DC motors: the reference integration of what
+    the Vehicle and UvmsArm components (moving base) split between them.
+
+    State x = (p, q, nu, q_arm, dq_arm, I): 13 + 3 + 3 + 3 floats; the joint torques
+    are Km I - b dq and L dI/dt + R I + K dq = u_e.
+
+    Parameters
+    ----------
+    system : the vehicle with the arm at its mount.
+    motor : the arm's motors.
+    """
+
+    def __init__(self, system: VehicleArmSystem, motor: MotorParameters) -> None:
+        self.system = system
+        self._km = np.array(motor.Km, dtype=float)
+        self._r = np.array(motor.R, dtype=float)
+        self._k = np.array(motor.K, dtype=float)
+        self._l = np.array(motor.L, dtype=float)
+        self._b = np.array(system.arm.params.b, dtype=float)
+
+    def derivative(self, x: FloatArray, tau_thrust: FloatArray, u_e: FloatArray) -> FloatArray:
+        """dx/dt, (22,), for the thrust wrench (body axes) and the armature voltages."""
+        x = np.asarray(x, dtype=float)
+        dq, current = x[16:19], x[19:22]
+        nu_dot, ddq, _ = self.system.accelerations(x[:19], tau_thrust,
+                                                   self._km * current - self._b * dq)
+        return np.concatenate([self.system.vehicle.kinematics(x[:13]), nu_dot, dq, ddq,
+                               (np.asarray(u_e) - self._r * current - self._k * dq) / self._l])
+
+    def step(self, x: FloatArray, h: float, tau_thrust: FloatArray,
+             u_e: FloatArray) -> FloatArray:
+        """One RK4 step of h (s), inputs held; the quaternion is renormalised after."""
+        x = np.asarray(x, dtype=float)
+        f = self.derivative
+        k1 = f(x, tau_thrust, u_e)
+        k2 = f(x + 0.5 * h * k1, tau_thrust, u_e)
+        k3 = f(x + 0.5 * h * k2, tau_thrust, u_e)
+        k4 = f(x + h * k3, tau_thrust, u_e)
+        out = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        out[3:7] /= np.linalg.norm(out[3:7])
+        return out

@@ -1,0 +1,141 @@
+"""The vehicle and the arm coupled through the FMUs against the monolithic model.
+
+The Vehicle and UvmsArm (moving base) FMUs exchange the arm's mount interface and
+the vehicle's motion through the master's Gauss-Seidel exchange; the declared
+dependencies order it arm -> vehicle -> arm. ``coupled.MotorizedSystem`` integrates
+the same vehicle, arm and motors as one system (its equations are checked against
+Pinocchio in ``tests/model/test_moving_base.py``), with the same PD joint controller
+sampled at the communication points.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uvms_cosim.cosim.master import exchange_order
+from uvms_cosim.cosim.service import execute, prepare
+from uvms_cosim.model.controllers import PDController
+from uvms_cosim.model.coupled import MotorizedSystem, VehicleArmSystem
+from uvms_cosim.model.moving_base import Mount, MovingBaseArm
+from uvms_cosim.model.parameters import (
+    VEHICLE_PRESETS,
+    ArmParameters,
+    MotorParameters,
+    MountParameters,
+    PDParameters,
+    TrajectoryParameters,
+)
+from uvms_cosim.model.trajectory import SinusoidalTrajectory
+from uvms_cosim.model.vehicle import VehicleModel, initial_state
+
+H = 1e-3
+STOP = 10.0
+CURRENT = (0.2, -0.1, 0.05)
+SMALL_ARM = {"l": (0.15, 0.25, 0.25), "m": (0.40, 0.35, 0.35), "r": (0.02, 0.02, 0.02)}
+SMALL_MOTOR = {"L": (0.01,) * 3, "R": (1.0,) * 3, "K": (0.5,) * 3, "Km": (0.5,) * 3}
+CASES = {
+    "rexrov": ({}, {}, MountParameters(position=(0.8, 0.1, 0.8), rpy=(0.1, 0.0, 0.3)),
+               PDParameters()),
+    "bluerov2-heavy": (SMALL_ARM, SMALL_MOTOR,
+                       MountParameters(position=(0.2, 0.0, -0.12), rpy=(math.pi, 0.1, 0.0)),
+                       PDParameters(lambda1=2.0, lambda2=20.0)),
+}
+"""Arm, motors, an oblique mount and PD gains per vehicle preset."""
+
+CONNECTIONS = [
+    ("plant.q", "ctrl.q"), ("plant.dq", "ctrl.dq"), ("traj.q_d", "ctrl.q_d"),
+    ("traj.dq_d", "ctrl.dq_d"), ("ctrl.u_e", "plant.u_e"),
+    ("plant.mount_inertia", "vehicle.mount_inertia"), ("plant.mount_bias", "vehicle.mount_bias"),
+    ("vehicle.position", "plant.base_position"), ("vehicle.quaternion", "plant.base_quaternion"),
+    ("vehicle.nu", "plant.base_nu"), ("vehicle.nu_dot", "plant.base_nu_dot"),
+]
+
+
+def _toml(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(repr(float(v)) for v in value) + "]"
+    return repr(float(value))
+
+
+def _table(values: dict) -> str:
+    return "{ " + ", ".join(f"{k} = {_toml(v)}" for k, v in values.items()) + " }"
+
+
+def vehicle_values(preset: str) -> dict:
+    v = VEHICLE_PRESETS[preset]
+    return {"mass": v.mass, "inertia": v.inertia, "r_g": v.r_g, "r_b": v.r_b,
+            "volume": v.volume, "rho": v.rho, "added_mass": v.added_mass,
+            "linear_damping": v.linear_damping, "quadratic_damping": v.quadratic_damping}
+
+
+def scenario(tmp_path: Path, preset: str, stop: float = STOP) -> Path:
+    arm, motor, mount, gains = CASES[preset]
+    where = {"mount_position": mount.position, "mount_rpy": mount.rpy, "current": CURRENT}
+    plant = {"moving_base": True, **where, **arm, **motor}
+    vehicle = {**vehicle_values(preset), **where}
+    lines = ["connections = ["]
+    lines += [f'    ["{a}", "{b}"],' for a, b in CONNECTIONS]
+    lines += ["]", "", "[experiment]", "start = 0.0", f"stop = {stop!r}", f"step = {H!r}", "",
+              "[components.plant]", 'fmu = "UvmsArm"', f"parameters = {_table(plant)}", "",
+              "[components.vehicle]", 'fmu = "Vehicle"', f"parameters = {_table(vehicle)}", "",
+              "[components.traj]", 'fmu = "JointTrajectory"', "",
+              "[components.ctrl]", 'fmu = "PDController"',
+              f"parameters = {_table({'lambda1': gains.lambda1, 'lambda2': gains.lambda2})}"]
+    path = tmp_path / f"coupled-{preset}.toml"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def monolithic(preset: str, stop: float = STOP) -> np.ndarray:
+    """The rows (vehicle position, joint angles) at every communication point of the
+    coupled model, one RK4 step of H per communication step, the PD sampled at t_k."""
+    arm, motor, mount, gains = CASES[preset]
+    vp = VEHICLE_PRESETS[preset]
+    vp = type(vp)(**{**vp.__dict__, "current": CURRENT})
+    ap = ArmParameters(**arm)
+    mp = MotorParameters(**motor)
+    model = MotorizedSystem(VehicleArmSystem(VehicleModel(vp), MovingBaseArm(ap), Mount(mount)),
+                            mp)
+    trajectory = SinusoidalTrajectory(TrajectoryParameters())
+    ctrl = PDController(gains)
+    x = np.concatenate([initial_state(), (0.0, 1.0, 0.0), np.zeros(6)])
+    rows = [np.concatenate([x[:3], x[13:16]])]
+    for k in range(round(stop / H)):
+        q_d, dq_d, ddq_d = trajectory.evaluate(k * H)
+        u = np.array(ctrl.output(x[13:16], x[16:19], x[19:22], q_d, dq_d, ddq_d))
+        x = model.step(x, H, np.zeros(6), u)
+        rows.append(np.concatenate([x[:3], x[13:16]]))
+    return np.array(rows)
+
+
+def test_dependencies_order_arm_then_vehicle(fmus, tmp_path):
+    """The arm's mount interface does not depend on its inputs, the vehicle's nu_dot
+    does: the arm is read first, then the vehicle, whose motion the arm receives."""
+    prepared = prepare(scenario(tmp_path, "rexrov"), fmu_dir=next(iter(fmus.values())).parent,
+                       build=False)
+    order = exchange_order(prepared.system.models, prepared.system.connections)
+    assert order.index("plant") < order.index("vehicle")
+    assert order.index("plant") < order.index("ctrl")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", sorted(CASES))
+def test_cosimulation_matches_the_monolithic_model_over_10_s(fmus, tmp_path, preset):
+    prepared = prepare(scenario(tmp_path, preset), fmu_dir=next(iter(fmus.values())).parent,
+                       build=False)
+    result = execute(prepared, progress=False)
+    assert result.partial is None
+    got = np.column_stack([result.signal(f"vehicle.position[{k}]") for k in (1, 2, 3)]
+                          + [result.signal(f"plant.q[{k}]") for k in (1, 2, 3)])
+    expected = monolithic(preset)
+    assert got.shape == expected.shape
+    moved = np.abs(expected[:, :3] - expected[0, :3]).max()
+    assert moved > 1e-2  # the vehicle really moved (buoyancy, current, the arm)
+    assert np.abs(got[:, :3] - expected[:, :3]).max() <= 1e-4
+    assert np.abs(got[:, 3:] - expected[:, 3:]).max() <= 1e-4
