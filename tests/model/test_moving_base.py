@@ -538,3 +538,27 @@ def test_heavy_vehicle_is_the_fixed_base_arm():
         worst = max(worst, np.abs(x[13:16] - q).max())
     assert np.abs(q - [0.0, 1.0, 0.0]).max() > 0.5  # the arm swung
     assert worst < 1e-7  # 2.8e-8 measured; it scales as 1 / (vehicle mass)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_momentum_is_the_multibody_trees(case):
+    """The world momentum of VehicleArmSystem.momentum equals Pinocchio's of the tree
+    (rigid bodies only), at random states, and the arm's share is its links' alone."""
+    vp, ap, mp = CASES[case]
+    vp = with_(vp, added_mass=ZERO6, linear_damping=ZERO6, quadratic_damping=ZERO6)
+    ap = with_(ap, hydrodynamics=False)
+    ours, ref = system(vp, ap, mp), Reference(vp, ap, mp)
+    rng = np.random.default_rng(RNG_SEED)
+    for _ in range(5):
+        x = np.concatenate([initial_state(rng.normal(size=3), rng.normal(size=4),
+                                          rng.normal(size=6)), rng.normal(size=6)])
+        lin, ang, arm_lin, arm_ang = ours.momentum(x)
+        lin_ref, ang_ref = tree_momentum(ref, x)
+        scale = np.abs(lin_ref).max() + np.abs(ang_ref).max()
+        assert np.abs(lin - lin_ref).max() <= 1e-13 * scale
+        assert np.abs(ang - ang_ref).max() <= 1e-13 * scale
+        # With the vehicle's own mass nearly zero, what remains is the arm's.
+        light = system(with_(vp, mass=1e-12, inertia=(1e-12,) * 3), ap, mp)
+        lin_l, ang_l, _, _ = light.momentum(x)
+        np.testing.assert_allclose(lin_l, arm_lin, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(ang_l, arm_ang, rtol=1e-9, atol=1e-9)

@@ -68,7 +68,8 @@ Value = float | int | bool | str
 ALGORITHMS = ("gauss-seidel", "jacobi")
 """Communication algorithms of the master (see :mod:`uvms_cosim.cosim.master`)."""
 
-ROLES = ("q", "q_d", "ee", "ee_d", "u", "i", "W1_norm", "W2_norm", "V1")
+ROLES = ("q", "q_d", "ee", "ee_d", "u", "i", "W1_norm", "W2_norm", "V1", "dq", "ee_world",
+         "vehicle_position", "vehicle_quaternion", "vehicle_nu")
 """Signal roles that the metrics and figures look for."""
 
 # Which built-in model provides which role, used when a scenario has no [metrics].
@@ -78,6 +79,9 @@ _ROLE_SOURCES = {
     "u": (("NNController", "PDController"), "u_e"),
     "W1_norm": ("NNController", "W1_norm"), "W2_norm": ("NNController", "W2_norm"),
     "V1": ("NNController", "V1"),
+    "dq": ("UvmsArm", "dq"), "ee_world": ("UvmsArm", "ee_world"),
+    "vehicle_position": ("Vehicle", "position"), "vehicle_quaternion": ("Vehicle", "quaternion"),
+    "vehicle_nu": ("Vehicle", "nu"),
 }
 
 _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")

@@ -16,7 +16,7 @@ import numpy as np
 
 from .moving_base import Mount, MovingBaseArm
 from .parameters import MotorParameters
-from .spatial import FloatArray
+from .spatial import FloatArray, quaternion_to_rotation
 from .vehicle import VehicleModel
 
 
@@ -75,6 +75,29 @@ class VehicleArmSystem:
         out = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
         out[3:7] /= np.linalg.norm(out[3:7])
         return out
+
+    def momentum(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Rigid linear and angular momentum in the world (about its origin), of the
+        vehicle and the arm together and of the arm's links alone:
+        (linear, angular, arm linear, arm angular), (3,) each. Added mass is not
+        included: in a dry run the sum is conserved."""
+        x = np.asarray(x, dtype=float)
+        xv = x[:13]
+        r_v = quaternion_to_rotation(xv[3:7])
+        p = xv[:3]
+        h = self.vehicle.rigid_mass @ xv[7:13]
+        lin_v = r_v @ h[:3]
+        ang_v = r_v @ h[3:] + np.cross(p, lin_v)
+        rot0, origin0 = self.mount.world_pose(xv)
+        lin_a, ang_a = np.zeros(3), np.zeros(3)
+        twist0 = self.mount.transform @ xv[7:13]
+        for rot, origin, hk in self.arm.link_momenta(x[13:16], x[16:19], twist0):
+            r_k = rot0 @ rot
+            o_k = origin0 + rot0 @ origin
+            lin = r_k @ hk[:3]
+            lin_a += lin
+            ang_a += r_k @ hk[3:] + np.cross(o_k, lin)
+        return lin_v + lin_a, ang_v + ang_a, lin_a, ang_a
 
     def end_effector_world(self, x: FloatArray) -> FloatArray:
         """The end effector in the world frame, (3,), m."""

@@ -399,6 +399,24 @@ class MovingBaseArm:
         return float(energy)
 
 
+    def link_momenta(self, q: FloatArray, dq: FloatArray, base_twist: FloatArray
+                     ) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
+        """Per link: (rotation, origin) of its frame in frame 0 and its rigid momentum
+        I_k V_k (about its origin, its axes), (6,), for the base twist in frame-0 axes."""
+        twist = np.asarray(base_twist, dtype=float)
+        rot0, origin0 = np.eye(3), np.zeros(3)
+        out = []
+        for k in range(3):
+            r_fix, t_fix = self._placements[k]
+            rot = r_fix @ _rz(float(q[k]))
+            origin0 = origin0 + rot0 @ t_fix
+            rot0 = rot0 @ rot
+            twist = motion_transform(rot, t_fix) @ twist
+            twist[5] += float(dq[k])
+            out.append((rot0, origin0, self._rigid[k] @ twist))
+        return out
+
+
 def _rz(angle: float) -> FloatArray:
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -25,6 +25,18 @@ Definitions (all over the recorded communication points t_0..t_n):
   stays there for 0.1 s (s). A joint whose peak stays within 1.1 times its envelope
   was not disturbed and counts 0; the slowest joint counts; None if a joint has
   not recovered by the end of the run.
+- ``vehicle_max_offset``: max over t of |p(t) - p(t_0)|, the vehicle's distance from
+  its start position (m).
+- ``vehicle_max_tilt``: max over t of the larger of |roll| and |pitch| of the
+  vehicle's attitude (rad).
+- ``rms_ee_world``: RMS of |ee_world - ee_d,world| (m), the end effector in the world
+  against the reference carried by the vehicle's start pose (the nominal base pose):
+  ee_d,world = p(t_0) + R(t_0) (mount position + R_mount ee_d); on the paper's fixed
+  base frame 0 is the world and it equals ``rms_ee``.
+- ``momentum_drift``: for a free-floating run (no fluid, no gravity, no thrust), max
+  over t of |P(t) - P(t_0)| / max_t |P_arm(t)| for the rigid linear and for the
+  angular momentum of vehicle and arm in the world (the larger of the two), with
+  P_arm the momentum of the arm's links alone; None for any other run.
 """
 
 from __future__ import annotations
@@ -49,11 +61,14 @@ UNITS = {
     "rms_e": "rad", "max_e": "rad", "rms_u": "V", "peak_u": "V", "rms_i": "A",
     "rms_ee": "m", "max_ee": "m", "energy": "J", "pulse_peak_e": "rad",
     "pulse_recovery": "s", "wall_time": "s", "steps": "", "realtime_factor": "",
+    "vehicle_max_offset": "m", "vehicle_max_tilt": "rad", "rms_ee_world": "m",
+    "momentum_drift": "",
 }
 """Unit of each metric, for tables."""
 
 ORDER = ("rms_e", "max_e", "rms_ee", "max_ee", "pulse_peak_e", "pulse_recovery", "rms_u",
-         "peak_u", "rms_i", "energy", "steps", "wall_time", "realtime_factor")
+         "peak_u", "rms_i", "energy", "vehicle_max_offset", "vehicle_max_tilt", "rms_ee_world",
+         "momentum_drift", "steps", "wall_time", "realtime_factor")
 """Order of the metrics in tables."""
 
 
@@ -137,9 +152,26 @@ def pulse_recovery(time: np.ndarray, err: np.ndarray, pulse: tuple[float, float]
     return None
 
 
+def tilt(quaternion: np.ndarray) -> np.ndarray:
+    """max(|roll|, |pitch|) of each row of unit quaternions (w, x, y, z), (rows,) rad."""
+    w, x, y, z = (quaternion[:, k] for k in range(4))
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    return np.maximum(np.abs(roll), np.abs(pitch))
+
+
+def _rotation(quaternion: np.ndarray) -> np.ndarray:
+    w, x, y, z = (float(c) for c in quaternion / np.linalg.norm(quaternion))
+    return np.array([
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)]])
+
+
 def compute_metrics(time: np.ndarray, signals: Mapping[str, np.ndarray],
                     roles: Mapping[str, tuple[str, str]],
-                    pulse: tuple[float, float] = PULSE) -> dict:
+                    pulse: tuple[float, float] = PULSE,
+                    mount: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
     """The metrics of one run.
 
     Parameters
@@ -148,6 +180,8 @@ def compute_metrics(time: np.ndarray, signals: Mapping[str, np.ndarray],
     signals : "instance.variable" -> (rows,) recorded values.
     roles : role -> (instance, base name), from ``System.roles``.
     pulse : (start, stop) of the end-effector pulse, s.
+    mount : (rotation, position) of frame 0 in the vehicle's body frame; None for the
+        paper's fixed base.
 
     Returns
     -------
@@ -162,10 +196,29 @@ def compute_metrics(time: np.ndarray, signals: Mapping[str, np.ndarray],
     ee_d = role_matrix(signals, roles.get("ee_d"))
     u = role_matrix(signals, roles.get("u"))
     i = role_matrix(signals, roles.get("i"))
+    ee_world = role_matrix(signals, roles.get("ee_world"))
+    position = role_matrix(signals, roles.get("vehicle_position"))
+    quaternion = role_matrix(signals, roles.get("vehicle_quaternion"))
     out: dict = dict.fromkeys(("rms_e", "max_e", "rms_u", "peak_u", "rms_i", "rms_ee",
-                               "max_ee", "energy", "pulse_peak_e", "pulse_recovery"))
+                               "max_ee", "energy", "pulse_peak_e", "pulse_recovery",
+                               "vehicle_max_offset", "vehicle_max_tilt", "rms_ee_world"))
     if len(time) == 0:
         return out
+    if position is not None:
+        out["vehicle_max_offset"] = float(np.max(np.linalg.norm(position - position[0], axis=1)))
+    if quaternion is not None:
+        out["vehicle_max_tilt"] = float(np.max(tilt(quaternion)))
+    if ee_world is not None and ee_d is not None:
+        if mount is None:
+            reference = ee_d
+        elif position is not None and quaternion is not None:
+            rot, origin = mount
+            r0 = _rotation(quaternion[0])
+            reference = position[0] + (origin + ee_d @ rot.T) @ r0.T
+        else:
+            reference = None
+        if reference is not None:
+            out["rms_ee_world"] = float(_rms(np.linalg.norm(reference - ee_world, axis=1)))
     if q is not None and q_d is not None:
         e = q_d - q
         out["rms_e"] = _floats(_rms(e))

@@ -8,6 +8,7 @@ from ..cosim.master import RunResult
 from ..cosim.scenario import System
 from ..cosim.service import Prepared
 from .metrics import PULSE, compute_metrics
+from .momentum import momentum_drift, mount_pose
 
 
 def pulse_of(system: System) -> tuple[float, float]:
@@ -34,7 +35,9 @@ def run_metrics(prepared: Prepared, result: RunResult, overrides: Sequence[str])
     """metrics.json of one run."""
     system = prepared.system
     signals = result.signals()
-    metrics = compute_metrics(result.time, signals, system.roles, pulse_of(system))
+    metrics = compute_metrics(result.time, signals, system.roles, pulse_of(system),
+                              mount_pose(system))
+    metrics["momentum_drift"] = momentum_drift(system, signals)
     simulated = float(result.time[-1] - result.time[0]) if len(result.time) else 0.0
     metrics.update(
         scenario=system.scenario.name,
