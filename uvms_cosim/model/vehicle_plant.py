@@ -98,12 +98,14 @@ class VehiclePlant:
             slope = (now - self._previous[1]) / (t - self._previous[0])
         tau = np.asarray(tau, dtype=float)
         model = self.model
-        kinematics, acceleration, load = model.kinematics, model.acceleration, self.load
+        kinematics, acceleration = model.kinematics, model.acceleration
+        # The load is linear in the interface: its value and its rate at the body origin.
+        inertia0, bias0 = self.load(now[:21], now[21:])
+        inertia1, bias1 = self.load(slope[:21], slope[21:])
 
         def f(x: FloatArray, s: float) -> FloatArray:
-            packed = now + slope * s
-            return np.concatenate([kinematics(x), acceleration(x, tau, *load(packed[:21],
-                                                                             packed[21:]))])
+            return np.concatenate([kinematics(x), acceleration(x, tau, inertia0 + s * inertia1,
+                                                               bias0 + s * bias1)])
 
         n = max(1, math.ceil(h / self.max_step - 1e-9))
         hs = h / n
