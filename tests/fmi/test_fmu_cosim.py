@@ -7,6 +7,7 @@ virtual environment that has numpy and fmpy but not uvms_cosim.
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -541,3 +542,65 @@ def test_each_fmu_carries_its_documentation(fmus):
         assert "## Host requirements" in text
         assert f"must run Python {sys.version_info.major}.{sys.version_info.minor}" in text
         assert page.startswith("<!DOCTYPE html>") and "## Host requirements" in page
+
+
+def _base_inputs(k: int) -> dict:
+    """A vehicle that pitches, rolls and surges: the moving base's inputs at step k."""
+    t = k * H
+    half = 0.5 * 0.2 * math.sin(3.0 * t)
+    values = {"base_position[1]": 0.1 * t, "base_quaternion[1]": math.cos(half),
+              "base_quaternion[2]": math.sin(half)}
+    for j in range(1, 7):
+        values[f"base_nu[{j}]"] = 0.05 * j * math.cos(2.0 * t + j)
+        values[f"base_nu_dot[{j}]"] = -0.1 * j * math.sin(2.0 * t + j)
+    values["u_e[1]"] = 50.0
+    return values
+
+
+def test_moving_base_plant_state_restore_and_feedthrough(unzipped):
+    inst = Instance("UvmsArm", unzipped["UvmsArm"])
+    inst.init({"moving_base": True, "mount_position[1]": 0.5, "mount_rpy[2]": 0.2,
+               "current[1]": 0.3})
+    outputs = _outputs("UvmsArm")
+
+    def run(k0: int, k1: int) -> np.ndarray:
+        rows = []
+        for k in range(k0, k1):
+            inst.set(_base_inputs(k))
+            rows.append(inst.get(outputs))
+            inst.step(k * H)
+        return np.array(rows)
+
+    run(0, 20)
+    state = inst.fmu.getFMUstate()
+    first = run(20, 40)
+    inst.fmu.setFMUstate(state)
+    second = run(20, 40)
+    inst.fmu.freeFMUstate(state)
+    np.testing.assert_array_equal(first, second)
+    col = {name: outputs.index(name) for name in outputs}
+    assert np.all(first[:, col["mount_inertia[1]"]] > 0.0)  # the arm's mass along x
+    assert np.all(first[:, col["mount_bias[3]"]] != 0.0)
+    # The world end effector and the wrench follow the inputs at the same instant, the
+    # mount interface does not.
+    before = inst.get(outputs)
+    inst.set({"base_position[1]": 10.0, "base_nu_dot[3]": 5.0})
+    after = inst.get(outputs)
+    assert after[col["ee_world[1]"]] != before[col["ee_world[1]"]]
+    assert after[col["mount_wrench[3]"]] != before[col["mount_wrench[3]"]]
+    assert after[col["mount_inertia[1]"]] == before[col["mount_inertia[1]"]]
+    assert after[col["mount_bias[3]"]] == before[col["mount_bias[3]"]]
+    inst.free()
+
+
+def test_fixed_base_plant_has_no_mount_interface(unzipped):
+    inst = Instance("UvmsArm", unzipped["UvmsArm"])
+    inst.init()
+    rows = _run(inst, "UvmsArm", 0, 5)
+    inst.free()
+    outputs = _outputs("UvmsArm")
+    mount = [outputs.index(n) for n in outputs if n.startswith("mount_")]
+    assert np.all(rows[:, mount] == 0.0)
+    ee = [outputs.index(f"ee[{k}]") for k in (1, 2, 3)]
+    world = [outputs.index(f"ee_world[{k}]") for k in (1, 2, 3)]
+    np.testing.assert_array_equal(rows[:, world], rows[:, ee])
