@@ -29,6 +29,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .arm import ArmModel
 from .divergence import DivergenceError
 from .moving_base import Mount, MountDynamics, MovingBaseArm
 from .parameters import MountParameters, PlantParameters
@@ -53,6 +54,7 @@ class MovingBasePlant:
         p = params if params is not None else PlantParameters()
         self.params = p
         self.arm = MovingBaseArm(p.arm)
+        self._joint_inertia = ArmModel(p.arm)
         self.mount = Mount(mount)
         self.current = np.asarray(current, dtype=float)
         if self.current.shape != (3,) or not np.all(np.isfinite(self.current)):
@@ -90,8 +92,15 @@ class MovingBasePlant:
         x, base = z[:9], z[9:]
         motion = self.mount.base_motion(base[:4], base[4:], self.arm.params.gravity,
                                         self.current)
-        ddq = self.arm.forward_dynamics(x[0:3], x[3:6], self.joint_torques(x), motion,
-                                        self.mount.transform @ nu_dot)
+        q = x[0:3]
+        bias, _ = self.arm.inverse_dynamics(q, x[3:6], _ZERO3, motion,
+                                            self.mount.transform @ nu_dot)
+        r1, r2, r3 = self.joint_torques(x) - bias
+        # H(q) is the fixed base's (the base's motion enters the bias only): its closed
+        # form, block diagonal, solved by hand.
+        (m11, _, _), (_, m22, m23), (_, _, m33) = self._joint_inertia.mass_matrix(q)
+        det = m22 * m33 - m23 * m23
+        ddq = np.array([r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det])
         di = (u - self._r * x[6:9] - self._k * x[3:6]) / self._l
         return np.concatenate([x[3:6], ddq, di, quaternion_rate(base[:4], base[7:]), nu_dot])
 
@@ -200,6 +209,9 @@ class MovingBasePlant:
         self._previous = ((float(state[22]), np.array(state[23:29], dtype=float))
                           if state[21] else None)
         self._cache = None
+
+
+_ZERO3 = np.zeros(3)
 
 
 def _unit(quaternion: Sequence[float]) -> FloatArray:
