@@ -139,3 +139,32 @@ def test_cosimulation_matches_the_monolithic_model_over_10_s(fmus, tmp_path, pre
     assert moved > 1e-2  # the vehicle really moved (buoyancy, current, the arm)
     assert np.abs(got[:, :3] - expected[:, :3]).max() <= 1e-4
     assert np.abs(got[:, 3:] - expected[:, 3:]).max() <= 1e-4
+
+
+SHIPPED = ["free-floating", "uvms-rexrov-nn", "uvms-rexrov-pd", "uvms-bluerov-nn",
+           "uvms-bluerov-pd"]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_vehicle_scenarios_run_and_report_the_vehicle(fmus, name):
+    """Every input connected (strict), a short run completes, and the vehicle metrics
+    are there; the mount pose of the arm and the vehicle agree."""
+    from uvms_cosim.studies.run_metrics import run_metrics
+
+    path = Path(__file__).resolve().parents[2] / "scenarios" / f"{name}.toml"
+    prepared = prepare(path, fmu_dir=next(iter(fmus.values())).parent, build=False,
+                       stop=0.05)
+    system = prepared.system
+    assert system.unconnected.get("plant", ()) == ()
+    for key in ("mount_position", "mount_rpy", "current"):
+        for k in (1, 2, 3):
+            name_k = f"{key}[{k}]"
+            plant = system.values["plant"].get(name_k, 0.0)
+            vehicle = system.values["vehicle"].get(name_k, 0.0)
+            assert plant == vehicle, name_k
+    result = execute(prepared, progress=False)
+    assert result.partial is None and result.steps == 50
+    metrics = run_metrics(prepared, result, [])
+    for key in ("vehicle_max_offset", "vehicle_max_tilt", "rms_ee_world"):
+        assert metrics[key] is not None and metrics[key] >= 0.0
+    assert (metrics["momentum_drift"] is not None) == (name == "free-floating")
