@@ -24,6 +24,7 @@ from uvms_cosim.model.moving_base import (
     MovingBaseArm,
     slender_added_mass,
     speed_moments,
+    speed_moments_floats,
 )
 from uvms_cosim.model.parameters import (
     VEHICLE_PRESETS,
@@ -562,3 +563,35 @@ def test_momentum_is_the_multibody_trees(case):
         lin_l, ang_l, _, _ = light.momentum(x)
         np.testing.assert_allclose(lin_l, arm_lin, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(ang_l, arm_ang, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("hydrodynamics", [True, False])
+def test_float_recursion_is_the_inverse_dynamics(hydrodynamics):
+    """MovingBaseArm.bias (the plant's hot path, on floats) equals inverse_dynamics at
+    ddq = 0, at random states that take both branches of the drag integrals."""
+    rng = np.random.default_rng(RNG_SEED)
+    for ap in (ArmParameters(hydrodynamics=hydrodynamics),
+               ArmParameters(**SMALL_ARM, hydrodynamics=hydrodynamics)):
+        arm = MovingBaseArm(ap)
+        for k in range(60):
+            q, dq = rng.normal(size=3), rng.normal(size=3) * (3.0 if k % 2 else 1e-3)
+            base = BaseMotion(rng.normal(size=6), rng.normal(size=3) * 5.0, rng.normal(size=3))
+            acc = rng.normal(size=6)
+            tau, wrench = arm.inverse_dynamics(q, dq, np.zeros(3), base, acc)
+            got_tau, got_wrench = arm.bias(q, dq, base, acc)
+            scale = np.abs(np.concatenate([tau, wrench])).max()
+            assert np.abs(np.array(got_tau) - tau).max() <= 1e-13 * scale
+            assert np.abs(np.array(got_wrench) - wrench).max() <= 1e-13 * scale
+            assert arm.bias_torques(q, dq, base, acc) == got_tau
+
+
+def test_float_speed_moments_take_the_same_branches():
+    nodes = [(0.5 * (x + 1.0), 0.5 * w) for x, w in zip(*np.polynomial.legendre.leggauss(20))]
+    cases = [((0.3, 0.0, 0.1), (0.0, 0.0, 0.0)),  # uniform speed
+             ((0.3, -0.2, 0.0), (-0.5, 0.4, 0.0)),  # closest approach on the link
+             ((5.0, 0.0, 0.0), (0.01, 0.02, 0.0)),  # far away: quadrature
+             ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))]  # zero at the root
+    for a, b in cases:
+        np.testing.assert_allclose(speed_moments_floats(a, b, 1.0, nodes),
+                                   speed_moments(np.array(a), np.array(b), 1.0, nodes),
+                                   rtol=1e-14, atol=1e-16)

@@ -211,6 +211,7 @@ class MovingBaseArm:
             self._wet.append(mi - (p.rho * area * li if hydro else 0.0))
             self._kd.append(p.rho * p.Cd * ri if hydro else 0.0)
         self._total = [a + b for a, b in zip(self._rigid, self._added)]
+        self._fast: list | None = None
         x, w = np.polynomial.legendre.leggauss(int(p.strips))
         self._nodes = [
             [(float(0.5 * li * (xk + 1.0)), float(0.5 * li * wk)) for xk, wk in zip(x, w)]
@@ -347,7 +348,7 @@ class MovingBaseArm:
         """
         full = self.system_mass_matrix(q)
         h_aa, h_aq, h_qq = full[:6, :6], full[:6, 6:], full[6:, 6:]
-        bias_tau, bias_wrench = self.inverse_dynamics(q, dq, np.zeros(3), base, np.zeros(6))
+        bias_tau, bias_wrench = (np.array(v) for v in self.bias(q, dq, base, _ZERO6))
         rhs = np.column_stack([h_aq.T, np.asarray(tau, dtype=float) - bias_tau])
         solved = np.linalg.solve(h_qq, rhs)
         coupling, free = solved[:, :6], solved[:, 6]
@@ -415,6 +416,203 @@ class MovingBaseArm:
             twist[5] += float(dq[k])
             out.append((rot0, origin0, self._rigid[k] @ twist))
         return out
+
+
+    # ------------------------------------------------------------------ fast path
+    def bias_torques(self, q, dq, base: BaseMotion, base_acceleration) -> tuple:
+        """The joint torques of :meth:`inverse_dynamics` at ddq = 0, (3 floats)."""
+        return self.bias(q, dq, base, base_acceleration)[0]
+
+    def bias(self, q, dq, base: BaseMotion, base_acceleration) -> tuple:
+        """(joint torques (3 floats), base wrench (6 floats)) of :meth:`inverse_dynamics`
+        at ddq = 0.
+
+        The same recursion written on floats (a step of the moving-base plant calls
+        it four times, and numpy's per-call cost dominates on 3-vectors); the tests
+        hold it to :meth:`inverse_dynamics`.
+        """
+        if self._fast is None:
+            self._fast = self._fast_constants()
+        v = tuple(float(c) for c in base.twist[:3])
+        w = tuple(float(c) for c in base.twist[3:])
+        av = tuple(float(c) for c in base_acceleration[:3])
+        aw = tuple(float(c) for c in base_acceleration[3:])
+        c0 = tuple(float(c) for c in base.current)
+        g0 = tuple(float(c) for c in base.gravity)
+        rot0 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        forces = []
+        rots = []
+        for k, (rf, t, ax, m, com, ic, pl, ln, wet, kd, nodes) in enumerate(self._fast):
+            cq, sq = math.cos(float(q[k])), math.sin(float(q[k]))
+            rot = tuple((cq * r[0] + sq * r[1], -sq * r[0] + cq * r[1], r[2]) for r in rf)
+            rots.append(rot)
+            wq = float(dq[k])
+            # Into the link's axes: v' = R^T (v - t x w), w' = R^T w; then the joint.
+            v = _tmul(rot, _sub(v, _cross(t, w)))
+            w = _tmul(rot, w)
+            av = _tmul(rot, _sub(av, _cross(t, aw)))
+            aw = _tmul(rot, aw)
+            w = (w[0], w[1], w[2] + wq)
+            av = (av[0] + v[1] * wq, av[1] - v[0] * wq, av[2])
+            aw = (aw[0] + w[1] * wq, aw[1] - w[0] * wq, aw[2])
+            rot0 = _matmul(rot0, rot)
+            # Rigid body: I a + V x* I V.
+            f_lin, f_ang = _rigid_times(m, com, ic, av, aw)
+            h_lin, h_ang = _rigid_times(m, com, ic, v, w)
+            f_lin = _add(f_lin, _cross(w, h_lin))
+            f_ang = _add(f_ang, _add(_cross(v, h_lin), _cross(w, h_ang)))
+            if pl != 0.0 or kd != 0.0 or wet != 0.0:
+                current = _tmul(rot0, c0)
+                vr = _sub(v, current)
+                avr = _add(av, _cross(w, current))
+                if pl != 0.0:
+                    a_lin, a_ang = _slender_times(pl, ln, ax, avr, aw)
+                    h_lin, h_ang = _slender_times(pl, ln, ax, vr, w)
+                    f_lin = _add(f_lin, _add(a_lin, _cross(w, h_lin)))
+                    f_ang = _add(f_ang, _add(a_ang, _add(_cross(vr, h_lin),
+                                                         _cross(w, h_ang))))
+                if kd != 0.0:
+                    a = tuple(0.0 if j == ax else vr[j] for j in range(3))
+                    e = _UNIT[ax]
+                    b = _cross(w, e)
+                    j0, j1, j2 = speed_moments_floats(a, b, ln, nodes)
+                    f_lin = _add(f_lin, tuple(kd * (a[j] * j0 + b[j] * j1) for j in range(3)))
+                    f_ang = _add(f_ang, _cross(e, tuple(kd * (a[j] * j1 + b[j] * j2)
+                                                        for j in range(3))))
+                if wet != 0.0:
+                    weight = tuple(wet * c for c in _tmul(rot0, g0))
+                    f_lin = _sub(f_lin, weight)
+                    f_ang = _sub(f_ang, _cross(com, weight))
+            forces.append([f_lin, f_ang])
+        tau = [0.0, 0.0, 0.0]
+        for k in (2, 1, 0):
+            f_lin, f_ang = forces[k]
+            tau[k] = f_ang[2]
+            rot, t = rots[k], self._fast[k][1]
+            lin = _mul(rot, f_lin)
+            ang = _add(_cross(t, lin), _mul(rot, f_ang))
+            if k > 0:
+                parent = forces[k - 1]
+                parent[0] = _add(parent[0], lin)
+                parent[1] = _add(parent[1], ang)
+        return tuple(tau), (*lin, *ang)
+
+    def _fast_constants(self) -> list:
+        p = self.params
+        out = []
+        for k in range(3):
+            r_fix, t_fix = self._placements[k]
+            ax = int(np.argmax(self._axes[k]))
+            mi, li, ri = p.m[k], p.l[k], p.r[k]
+            inertia = [mi * (3.0 * ri * ri + li * li) / 12.0] * 3
+            inertia[ax] = mi * ri * ri / 2.0
+            per_length = p.Ca * p.rho * math.pi * ri * ri if p.hydrodynamics else 0.0
+            out.append((tuple(tuple(float(c) for c in row) for row in r_fix),
+                        tuple(float(c) for c in t_fix), ax, float(mi),
+                        tuple(float(c) for c in self._com[k]), tuple(inertia),
+                        float(per_length), float(li), float(self._wet[k]), float(self._kd[k]),
+                        self._nodes[k]))
+        return out
+
+
+def speed_moments_floats(a: tuple, b: tuple, length: float, nodes) -> tuple:
+    """:func:`speed_moments` on 3-tuples of floats."""
+    big_b = b[0] * b[0] + b[1] * b[1] + b[2] * b[2]
+    aa = a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
+    if big_b <= 1e-24 * (aa + 1e-300):
+        speed = math.sqrt(aa)
+        return speed * length, speed * length**2 / 2.0, speed * length**3 / 3.0
+    ab = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    s0 = -ab / big_b
+    if abs(s0) > 4.0 * length:
+        j0 = j1 = j2 = 0.0
+        for s, wt in nodes:
+            x, y, z = a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s
+            sp = wt * math.sqrt(x * x + y * y + z * z)
+            j0 += sp
+            j1 += sp * s
+            j2 += sp * s * s
+        return j0, j1, j2
+    n = _cross(a, b)
+    h2 = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) / (big_b * big_b)
+
+    def antiderivatives(u: float):
+        root = math.sqrt(u * u + h2)
+        log_term = h2 * math.asinh(u / math.sqrt(h2)) if h2 > 1e-30 * (u * u + 1e-300) else 0.0
+        f0 = 0.5 * (u * root + log_term)
+        cube = root**3
+        return f0, cube / 3.0, 0.25 * (u * cube - h2 * f0)
+
+    f0a, f1a, f2a = antiderivatives(-s0)
+    f0b, f1b, f2b = antiderivatives(length - s0)
+    e0, e1, e2 = f0b - f0a, f1b - f1a, f2b - f2a
+    root_b = math.sqrt(big_b)
+    return (root_b * e0, root_b * (e1 + s0 * e0), root_b * (e2 + 2.0 * s0 * e1 + s0 * s0 * e0))
+
+
+def _cross(a, b) -> tuple:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _add(a, b) -> tuple:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _sub(a, b) -> tuple:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _mul(r, v) -> tuple:
+    """R v for a row-major 3x3 tuple."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r
+    x, y, z = v
+    return (r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z,
+            r20 * x + r21 * y + r22 * z)
+
+
+def _tmul(r, v) -> tuple:
+    """R^T v for a row-major 3x3 tuple."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r
+    x, y, z = v
+    return (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z,
+            r02 * x + r12 * y + r22 * z)
+
+
+def _matmul(a, b) -> tuple:
+    bt = tuple(zip(*b))
+    return tuple(tuple(row[0] * col[0] + row[1] * col[1] + row[2] * col[2] for col in bt)
+                 for row in a)
+
+
+def _rigid_times(m: float, c, ic, lin, ang) -> tuple:
+    """The rigid spatial inertia (mass m, centre c, diagonal inertia ic about it) times
+    a motion (lin, ang): (m (lin - c x ang), m c x lin + Ic ang - m c x (c x ang))."""
+    cw = _cross(c, ang)
+    ccw = _cross(c, cw)
+    cv = _cross(c, lin)
+    return ((m * (lin[0] - cw[0]), m * (lin[1] - cw[1]), m * (lin[2] - cw[2])),
+            (m * (cv[0] - ccw[0]) + ic[0] * ang[0], m * (cv[1] - ccw[1]) + ic[1] * ang[1],
+             m * (cv[2] - ccw[2]) + ic[2] * ang[2]))
+
+
+def _slender_times(pl: float, ln: float, ax: int, lin, ang) -> tuple:
+    """:func:`slender_added_mass` (axis the coordinate axis ``ax``) times a motion:
+    pl (l N lin - l^2/2 e x ang, l^2/2 e x lin + l^3/3 N ang), N the normal projector."""
+    e = _UNIT[ax]
+    ew, ev = _cross(e, ang), _cross(e, lin)
+    a = pl * ln
+    half, third = 0.5 * a * ln, a * ln * ln / 3.0
+    out_lin = [a * lin[0] - half * ew[0], a * lin[1] - half * ew[1], a * lin[2] - half * ew[2]]
+    out_ang = [half * ev[0] + third * ang[0], half * ev[1] + third * ang[1],
+               half * ev[2] + third * ang[2]]
+    # No axial added mass: the projector N drops the axis component.
+    out_lin[ax] -= a * lin[ax]
+    out_ang[ax] -= third * ang[ax]
+    return tuple(out_lin), tuple(out_ang)
+
+
+_UNIT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+_ZERO6 = (0.0,) * 6
 
 
 def _rz(angle: float) -> FloatArray:

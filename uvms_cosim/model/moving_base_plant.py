@@ -93,9 +93,9 @@ class MovingBasePlant:
         motion = self.mount.base_motion(base[:4], base[4:], self.arm.params.gravity,
                                         self.current)
         q = x[0:3]
-        bias, _ = self.arm.inverse_dynamics(q, x[3:6], _ZERO3, motion,
-                                            self.mount.transform @ nu_dot)
-        r1, r2, r3 = self.joint_torques(x) - bias
+        b1, b2, b3 = self.arm.bias_torques(q, x[3:6], motion, self.mount.transform @ nu_dot)
+        t1, t2, t3 = self.joint_torques(x)
+        r1, r2, r3 = t1 - b1, t2 - b2, t3 - b3
         # H(q) is the fixed base's (the base's motion enters the bias only): its closed
         # form, block diagonal, solved by hand.
         (m11, _, _), (_, m22, m23), (_, _, m33) = self._joint_inertia.mass_matrix(q)
@@ -209,9 +209,6 @@ class MovingBasePlant:
         self._previous = ((float(state[22]), np.array(state[23:29], dtype=float))
                           if state[21] else None)
         self._cache = None
-
-
-_ZERO3 = np.zeros(3)
 
 
 def _unit(quaternion: Sequence[float]) -> FloatArray:
