@@ -55,7 +55,8 @@ def fmu_dir(tmp_path_factory) -> Path:
     done = cli("build", "--out", out)
     assert done.returncode == 0, done.stderr
     assert sorted(Path(p).name for p in done.stdout.split()) == [
-        "JointTrajectory.fmu", "NNController.fmu", "PDController.fmu", "UvmsArm.fmu"]
+        "JointTrajectory.fmu", "NNController.fmu", "PDController.fmu", "UvmsArm.fmu",
+        "Vehicle.fmu", "VehicleController.fmu"]
     return out
 
 
@@ -80,7 +81,8 @@ def test_unknown_fmu(tmp_path):
     assert done.returncode == 2
     assert done.stderr == (
         f"uvms-cosim: error: {bad}: components.ctrl.fmu: unknown FMU 'PIDController'; "
-        "expected a built-in name (JointTrajectory, NNController, PDController, UvmsArm) or a "
+        "expected a built-in name (JointTrajectory, NNController, PDController, UvmsArm, Vehicle, "
+            "VehicleController) or a "
         "path to an .fmu file\n")
     assert not (tmp_path / "out").exists()
 

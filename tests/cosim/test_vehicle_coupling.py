@@ -168,3 +168,24 @@ def test_shipped_vehicle_scenarios_run_and_report_the_vehicle(fmus, name):
     for key in ("vehicle_max_offset", "vehicle_max_tilt", "rms_ee_world"):
         assert metrics[key] is not None and metrics[key] >= 0.0
     assert (metrics["momentum_drift"] is not None) == (name == "free-floating")
+
+
+def test_moving_base_inputs_count_as_unconnected_only_on_a_moving_base(fmus):
+    paper = Path(__file__).resolve().parents[2] / "scenarios" / "paper-pd.toml"
+    folder = next(iter(fmus.values())).parent
+    for in_process in (False, True):
+        fixed = prepare(paper, fmu_dir=folder, build=False, in_process=in_process)
+        assert fixed.system.unconnected == {}
+    moving = prepare(paper, fmu_dir=folder, build=False, overrides=["plant.moving_base=true"])
+    inputs = moving.system.unconnected["plant"]
+    assert inputs[0] == "base_position[1]" and inputs[-1] == "base_nu_dot[6]"
+    assert len(inputs) == 19
+
+
+def test_in_process_refuses_the_moving_base():
+    from uvms_cosim.cosim.scenario import ScenarioError
+
+    paper = Path(__file__).resolve().parents[2] / "scenarios" / "paper-pd.toml"
+    with pytest.raises(ScenarioError, match=r"components\.plant\.parameters\.moving_base: "
+                                            "--in-process runs the paper's fixed base only"):
+        prepare(paper, in_process=True, overrides=["plant.moving_base=true"])

@@ -81,3 +81,8 @@ def test_a_run_in_water_has_no_momentum_drift(fmus):
     prepared = prepare(SCENARIOS / "free-floating.toml", fmu_dir=folder, build=False,
                        overrides=["vehicle.gravity=9.81"])
     assert free_floating_system(prepared.system) is None
+    prepared = prepare(SCENARIOS / "free-floating.toml", fmu_dir=folder, build=False,
+                       overrides=["vehicle.tau[2]=1.0"])
+    assert free_floating_system(prepared.system) is None
+    prepared = prepare(SCENARIOS / "free-floating.toml", fmu_dir=folder, build=False)
+    assert free_floating_system(prepared.system) is not None

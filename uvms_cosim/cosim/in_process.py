@@ -74,8 +74,13 @@ def _check_wiring(system: System, roles: dict[str, str]) -> None:
         base, _, index = var.partition("[")
         src_role, src_base = _FEEDS[base]
         expected.add((roles[src_role], f"{src_base}[{index}", ctrl, var))
-    for var in system.models[plant].names("input"):
-        expected.add((ctrl, var, plant, var))
+    plant_model = system.models[plant]
+    if system.values[plant].get("moving_base", False):
+        raise ScenarioError(file, f"components.{plant}.parameters.moving_base",
+                            "--in-process runs the paper's fixed base only")
+    for var in plant_model.names("input"):
+        if var not in plant_model.enabled_by:  # the moving base's inputs
+            expected.add((ctrl, var, plant, var))
     actual = {(c.src, c.src_var, c.dst, c.dst_var) for c in system.connections}
     for missing in sorted(expected - actual):
         raise ScenarioError(file, "connections", "--in-process needs the standard wiring; "
@@ -83,6 +88,16 @@ def _check_wiring(system: System, roles: dict[str, str]) -> None:
     for extra in sorted(actual - expected):
         raise ScenarioError(file, "connections", "--in-process needs the standard wiring; "
                             f"unexpected {extra[0]}.{extra[1]} -> {extra[2]}.{extra[3]}")
+
+
+def _fixed_base_signal(signals, role: str, var: str) -> np.ndarray:
+    """A recorded output of the closed loop; on the fixed base the plant's mount
+    outputs are zero and its world end effector is ``ee`` (as the FMU gives them)."""
+    if role == "plant" and var.startswith("mount_"):
+        return np.zeros(len(signals["plant.q[1]"]))
+    if role == "plant" and var.startswith("ee_world["):
+        return signals[f"plant.ee[{var[len('ee_world['):]}"]
+    return signals[f"{role}.{var}"]
 
 
 def check(system: System, algorithm: str | None = None) -> dict[str, str]:
@@ -135,7 +150,7 @@ def run_in_process(system: System, progress: Callable[[int, int], None] | None =
     instance_of = {v: k for k, v in roles.items()}
     data = np.empty((len(result.time), len(system.record)))
     for j, (inst, var) in enumerate(system.record):
-        data[:, j] = result.signals[f"{instance_of[inst]}.{var}"]
+        data[:, j] = _fixed_base_signal(result.signals, instance_of[inst], var)
     failure = result.failure
     if failure is None:
         return RunResult(result.time, system.columns(), data, exp.steps, wall, None, [])

@@ -169,6 +169,8 @@ class ModelInfo:
         model description gives no ``dependencies`` attribute, which FMI 2.0 says
         means "depends on every input".
     path : the .fmu file, when the info was read from one.
+    enabled_by : input name -> the Boolean parameter without which a built-in FMU
+        ignores that input (its declaration's ``enabled_by``).
     """
 
     model_name: str
@@ -177,6 +179,7 @@ class ModelInfo:
     variables: dict[str, VariableInfo]
     dependencies: dict[str, frozenset[str] | None] = field(default_factory=dict)
     path: Path | None = None
+    enabled_by: dict[str, str] = field(default_factory=dict)
 
     def inputs_of(self, output: str) -> frozenset[str]:
         """The inputs that output ``output`` depends on at the same instant."""
@@ -197,6 +200,17 @@ class ModelInfo:
         while f"{name}[{len(out) + 1}]" in self.variables:
             out.append(f"{name}[{len(out) + 1}]")
         return out or None
+
+
+def _input_used(model: ModelInfo, values: Mapping[str, Value], name: str) -> bool:
+    """False for an input that the FMU ignores because its ``enabled_by`` parameter
+    is off (as set in ``values``, else its start value)."""
+    switch = model.enabled_by.get(name)
+    if switch is None:
+        return True
+    value = values.get(switch, model.variables[switch].start)
+    # A start value read from a model description is its text.
+    return value.strip() == "true" if isinstance(value, str) else bool(value)
 
 
 def _unit_of(variable) -> str | None:
@@ -243,7 +257,20 @@ def read_model_info(path: Path) -> ModelInfo:
             else frozenset(d.name for d in deps if d.causality == "input")
         )
     return ModelInfo(md.modelName, md.coSimulation.modelIdentifier, md.guid, variables,
-                     dependencies, Path(path))
+                     dependencies, Path(path),
+                     _enabled_by(md.modelName, md.generationTool or "", variables))
+
+
+def _enabled_by(model_name: str, tool: str, variables: Mapping[str, VariableInfo]
+                ) -> dict[str, str]:
+    """The declared ``enabled_by`` of the inputs of a built-in FMU (none for others)."""
+    from ..fmi.declarations import COMPONENTS  # variable table only, no physics
+
+    decl = COMPONENTS.get(model_name)
+    if decl is None or not tool.startswith("uvms-cosim"):
+        return {}
+    return {v.name: v.enabled_by for v in decl.variables
+            if v.enabled_by and v.name in variables and v.enabled_by in variables}
 
 
 def builtin_model_info(name: str) -> ModelInfo:
@@ -259,7 +286,8 @@ def builtin_model_info(name: str) -> ModelInfo:
         variables[v.name] = VariableInfo(v.name, v.type, v.causality, v.variability, vr,
                                          v.unit or None, v.start)
     deps = {v.name: frozenset(v.depends) for v in decl.variables if v.causality == "output"}
-    return ModelInfo(name, name, "", variables, deps)
+    enabled = {v.name: v.enabled_by for v in decl.variables if v.enabled_by}
+    return ModelInfo(name, name, "", variables, deps, enabled_by=enabled)
 
 
 # --------------------------------------------------------------------------- the file
@@ -557,12 +585,15 @@ class System:
     def unconnected(self) -> dict[str, tuple[str, ...]]:
         """Instance -> its inputs that no connection feeds and the scenario gives no
         value (they stay at their start values), in declaration order; only instances
-        that have such inputs."""
+        that have such inputs. An input that the FMU ignores unless a Boolean
+        parameter is set (``ModelInfo.enabled_by``) counts only when it is set."""
         fed = {(c.dst, c.dst_var) for c in self.connections}
         out = {}
         for inst, model in self.models.items():
+            values = self.values[inst]
             names = tuple(n for n in model.names("input")
-                          if (inst, n) not in fed and n not in self.values[inst])
+                          if (inst, n) not in fed and n not in values
+                          and _input_used(model, values, n))
             if names:
                 out[inst] = names
         return out

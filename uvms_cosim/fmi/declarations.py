@@ -42,6 +42,8 @@ class Variable:
     depends : for an output, the inputs it depends on at the same instant.
     initial_depends : for an output, the inputs it depends on in initialization mode
         besides ``depends``.
+    enabled_by : for an input, the Boolean parameter without which the FMU ignores it
+        ("" when it is always used); such an input need not be connected otherwise.
     """
 
     name: str
@@ -52,6 +54,7 @@ class Variable:
     start: Value | None = None
     depends: tuple[str, ...] = ()
     initial_depends: tuple[str, ...] = ()
+    enabled_by: str = ""
 
     @property
     def variability(self) -> str:
@@ -101,13 +104,14 @@ def _names(name: str, n: int) -> tuple[str, ...]:
 
 def _series(name: str, causality: str, units: tuple[str, ...], labels: tuple[str, ...],
             description: str, start=None, depends: tuple[str, ...] = (),
-            initial_depends: tuple[str, ...] = ()) -> list[Variable]:
+            initial_depends: tuple[str, ...] = (), enabled_by: str = "") -> list[Variable]:
     """A vector ``name[1..n]`` with a unit and a label per element."""
     out = []
     for k, (unit, label) in enumerate(zip(units, labels)):
         value = None if start is None else float(start[k])
         out.append(Variable(f"{name}[{k + 1}]", "Real", causality, unit,
-                            f"{description}, {label}", value, depends, initial_depends))
+                            f"{description}, {label}", value, depends, initial_depends,
+                            enabled_by))
     return out
 
 
@@ -159,17 +163,19 @@ def _uvms_arm() -> Component:
     d = DisturbanceParameters()
     mount = MountParameters()
     base_pose = (*_names("base_position", 3), *_names("base_quaternion", 4))
+    moving = "moving_base"
     base_motion = (*_names("base_quaternion", 4), *_names("base_nu", 6))
     variables = [
         *_vector("u_e", "input", "V", "Armature voltage", (0.0, 0.0, 0.0)),
         *_series("base_position", "input", ("m",) * 3, _XYZ,
-                 "Vehicle position in the world (moving base)", (0.0,) * 3),
+                 "Vehicle position in the world (moving base)", (0.0,) * 3, enabled_by=moving),
         *_series("base_quaternion", "input", ("",) * 4, _QUAT,
-                 "Vehicle attitude quaternion (moving base)", (1.0, 0.0, 0.0, 0.0)),
+                 "Vehicle attitude quaternion (moving base)", (1.0, 0.0, 0.0, 0.0),
+                 enabled_by=moving),
         *_series("base_nu", "input", _units6("m/s", "rad/s"), _AXES6,
-                 "Vehicle body velocity nu (moving base)", (0.0,) * 6),
+                 "Vehicle body velocity nu (moving base)", (0.0,) * 6, enabled_by=moving),
         *_series("base_nu_dot", "input", _units6("m/s2", "rad/s2"), _AXES6,
-                 "Vehicle body acceleration (moving base)", (0.0,) * 6),
+                 "Vehicle body acceleration (moving base)", (0.0,) * 6, enabled_by=moving),
         *_vector("q", "output", "rad", "Joint angle"),
         *_vector("dq", "output", "rad/s", "Joint rate"),
         *_vector("i", "output", "A", "Armature current"),

@@ -35,7 +35,8 @@ def _values(system: System, inst: str) -> dict:
 
 def free_floating_system(system: System) -> VehicleArmSystem | None:
     """The coupled model of a free-floating run, None if the run is not one: a
-    moving-base UvmsArm and a Vehicle without fluid, gravity or a connected thrust."""
+    moving-base UvmsArm and a Vehicle without fluid, gravity or thrust (none
+    connected, the start values zero)."""
     roles = system.roles
     if "q" not in roles or "vehicle_position" not in roles:
         return None
@@ -51,6 +52,8 @@ def free_floating_system(system: System) -> VehicleArmSystem | None:
             vp.quadratic_damping):
         return None
     if any(c.dst == vehicle and c.dst_var.startswith("tau[") for c in system.connections):
+        return None
+    if any(system.values[vehicle].get(f"tau[{k}]", 0.0) != 0.0 for k in range(1, 7)):
         return None
     arm = plant_parameters(pv).arm
     return VehicleArmSystem(VehicleModel(vp), MovingBaseArm(arm), Mount(mount_parameters(pv)))
