@@ -74,10 +74,14 @@ def test_shipped_scenarios_resolve(name):
     assert (exp.start, exp.stop, exp.step, exp.steps) == (0.0, 5.0, 1e-3, 5000)
     assert system.scenario.name == name
     assert set(system.roles) >= {"q", "q_d", "ee", "ee_d", "u", "i"}
-    # Every input of every component is fed.
+    # Every input of every component is fed, but the moving base's on the fixed base.
     fed = {(c.dst, c.dst_var) for c in system.connections}
     for inst, model in system.models.items():
-        assert {(inst, n) for n in model.names("input")} <= fed
+        used = [n for n in model.names("input") if n not in model.enabled_by]
+        assert {(inst, n) for n in used} <= fed
+    assert set(system.models["plant"].enabled_by) == {
+        v for v in system.models["plant"].names("input") if v.startswith("base_")}
+    assert system.unconnected == {}
 
 
 def test_saturated_and_mismatch_values():
@@ -139,7 +143,8 @@ def test_unknown_fmu(tmp_path):
     text = PD_WIRING + EXPERIMENT + COMPONENTS.replace('"UvmsArm"', '"UvmsArmm"')
     assert _error(tmp_path, text) == (
         "components.plant.fmu: unknown FMU 'UvmsArmm'; expected a built-in name "
-        "(JointTrajectory, NNController, PDController, UvmsArm) or a path to an .fmu file")
+        "(JointTrajectory, NNController, PDController, UvmsArm, Vehicle, VehicleController) "
+        "or a path to an .fmu file")
 
 
 def test_missing_fmu_file(tmp_path):
