@@ -92,7 +92,7 @@ def test_cli_passes_every_check_of_the_built_fmus(fmus):
                 == "skipped"
         assert set(results.values()) == {"passed"}, model
     assert done.stdout.splitlines()[-1] == (
-        "4 FMU(s): 71 checks passed, 0 failed, 0 contract findings, 2 skipped; 0 problem(s) "
+        "6 FMU(s): 107 checks passed, 0 failed, 0 contract findings, 2 skipped; 0 problem(s) "
         "in 0 FMU(s)")
     assert f"  {validate.CONTRACT_HEADING}" in done.stdout.splitlines()
     assert [line for line in done.stderr.splitlines()] == [
@@ -136,10 +136,10 @@ def test_guard_messages_name_the_variable_and_what_is_allowed(reports, fmus, nam
             f"{n - 1}",
     }
     if name != "JointTrajectory":
+        first = component.variables[0].name  # every FMU with inputs declares one first
         for label, text in (("NaN", "nan"), ("inf", "inf")):
-            expected[f"bad call: {label} input q[1]" if name != "UvmsArm"
-                     else f"bad call: {label} input u_e[1]"] = (
-                f"fmi2SetReal: value {text} for '{'u_e[1]' if name == 'UvmsArm' else 'q[1]'}' "
+            expected[f"bad call: {label} input {first}"] = (
+                f"fmi2SetReal: value {text} for '{first}' "
                 "(value reference 0) is not finite; only finite Real values are accepted")
     checks = {c.name: c for c in reports[name].checks}
     for check, message in expected.items():
@@ -306,7 +306,7 @@ def test_unknown_fmu_argument_is_bad_input(tmp_path):
     assert done.returncode == 2
     assert done.stderr == (f"uvms-cosim: error: {tmp_path / 'missing.fmu'}: no such FMU, and "
                            "not a built-in one (UvmsArm, JointTrajectory, NNController, "
-                           "PDController)\n")
+                           "PDController, Vehicle, VehicleController)\n")
 
 
 # ------------------------------------------------------------------ pieces
