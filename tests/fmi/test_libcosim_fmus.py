@@ -46,6 +46,14 @@ INPUTS: dict[str, dict[str, float]] = {
     **{name: {f"{s}[{k + 1}]": values[k] for s, values in _CONTROLLER.items()
               for k in range(3) if f"{s}[{k + 1}]" in COMPONENTS[name].by_name()}
        for name in ("NNController", "PDController")},
+    # A thrust in every axis and an arm's interface (a rigid mass of 4 kg at the mount);
+    # a vehicle drifting off its station.
+    "Vehicle": {**{f"tau[{k}]": v for k, v in enumerate((400.0, -300.0, 600.0, 150.0, -200.0,
+                                                          100.0), start=1)},
+                "mount_inertia[1]": 4.0, "mount_inertia[7]": 4.0, "mount_inertia[12]": 4.0,
+                "mount_bias[3]": -39.0},
+    "VehicleController": {"position[1]": 0.3, "position[3]": -0.2, "quaternion[1]": 0.995,
+                          "quaternion[2]": 0.0998, "nu[1]": 0.1, "nu[6]": -0.05},
 }
 """The constant inputs of each FMU, the same in both hosts."""
 

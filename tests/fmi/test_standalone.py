@@ -444,4 +444,4 @@ def test_validate_passes_on_the_standalone_fmus(standalone):
     done = subprocess.run([sys.executable, "-m", "uvms_cosim", "validate", "--fmu-dir",
                            str(fmu_dir)], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "4 FMU(s): 71 checks passed, 0 failed" in done.stdout
+    assert "6 FMU(s): 107 checks passed, 0 failed" in done.stdout
