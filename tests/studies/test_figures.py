@@ -82,3 +82,29 @@ def test_write_figures_draws_what_the_signals_allow(tmp_path, paper_like_run):
                                                "voltages.png"]
     for path in written:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_vehicle_figures_only_for_a_run_with_a_vehicle(tmp_path, paper_like_run):
+    from uvms_cosim.model.spatial import rotation_to_quaternion, rpy_to_rotation
+    from uvms_cosim.studies.figures import roll_pitch_yaw
+
+    t = paper_like_run.time
+    angles = np.column_stack([0.1 * np.sin(t), -0.2 * t, 0.5 + t])
+    quat = np.array([rotation_to_quaternion(rpy_to_rotation(a)) for a in angles])
+    np.testing.assert_allclose(roll_pitch_yaw(quat), angles, atol=1e-12)
+    signals = dict(paper_like_run.signals)
+    signals |= {f"vehicle.quaternion[{k + 1}]": quat[:, k] for k in range(4)}
+    signals |= {f"vehicle.position[{k + 1}]": 0.1 * t for k in range(3)}
+    signals |= {f"plant.ee_world[{k + 1}]": np.cos(t) for k in range(3)}
+    roles = {**paper_like_run.roles, "vehicle_position": ("vehicle", "position"),
+             "vehicle_quaternion": ("vehicle", "quaternion"), "ee_world": ("plant", "ee_world")}
+    run = Curves("uvms", t, signals, roles, controller="NNController")
+    written = {p.name for p in write_figures(tmp_path, [run])}
+    assert {"vehicle.png", "ee_world.png"} <= written
+    # A fixed-base run has the world end effector too, but no vehicle: no new figures.
+    fixed = Curves("nn", t, {k: v for k, v in signals.items() if not k.startswith("vehicle")},
+                   {k: v for k, v in roles.items() if not k.startswith("vehicle")},
+                   controller="NNController")
+    other = tmp_path / "fixed"
+    other.mkdir()
+    assert not {"vehicle.png", "ee_world.png"} & {p.name for p in write_figures(other, [fixed])}

@@ -6,7 +6,10 @@
 - ``errors.png``: joint tracking errors, with the pulse window shaded;
 - ``voltages.png``: armature voltages;
 - ``nn.png``: NN weight norms |W1e|, |W2e| and the Lyapunov function V1, when a run
-  has them.
+  has them;
+- ``vehicle.png``: the vehicle's offset from its start position and its roll, pitch
+  and yaw, and ``ee_world.png``: the end effector in the world frame, when a run has
+  a vehicle.
 
 Several runs are overlaid (``uvms-cosim compare``): the reference is drawn once,
 from the first run, as a dashed black line. Each controller keeps its colour in
@@ -274,6 +277,39 @@ def _nn(path: Path, runs: Sequence[Curves], colours: Sequence[str]) -> bool:
     return True
 
 
+def roll_pitch_yaw(quaternion: np.ndarray) -> np.ndarray:
+    """(rows, 3) roll, pitch, yaw (R = Rz Ry Rx) of rows of unit quaternions (w, x, y, z)."""
+    w, x, y, z = (quaternion[:, k] for k in range(4))
+    return np.column_stack([
+        np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+        np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)),
+        np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))])
+
+
+def _vehicle(path: Path, runs: Sequence[Curves], colours: Sequence[str]) -> bool:
+    series = []
+    for c, colour in zip(runs, colours):
+        position, quaternion = c.role("vehicle_position"), c.role("vehicle_quaternion")
+        if position is not None and quaternion is not None and len(position):
+            series.append((c, colour, np.column_stack([position - position[0],
+                                                       roll_pitch_yaw(quaternion)])))
+    if not series:
+        return False
+    fig = _figure(6, height=1.6)
+    axes = fig.subplots(6, 1, sharex=True, squeeze=False)[:, 0]
+    labels = ["x (m)", "y (m)", "z (m)", "roll (rad)", "pitch (rad)", "yaw (rad)"]
+    for k, ax in enumerate(axes):
+        for c, colour, m in series:
+            ax.plot(*envelope(c.time, m[:, k]), label=c.label, color=colour, linewidth=1.2)
+        ax.set_ylabel(labels[k])
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("Vehicle: offset from the start position, attitude")
+    _legend(fig, axes[0])
+    axes[-1].set_xlabel("time (s)")
+    _save(fig, path)
+    return True
+
+
 def write_figures(out_dir: str | Path, runs: Sequence[Curves]) -> list[Path]:
     """Draw every figure the runs have the signals for into ``out_dir``.
 
@@ -303,7 +339,12 @@ def write_figures(out_dir: str | Path, runs: Sequence[Curves]) -> list[Path]:
                                             "Armature voltages u_e (symmetric-log axis)",
                                             symlog=True)),
         ("nn.png", lambda p: _nn(p, runs, colours)),
+        ("vehicle.png", lambda p: _vehicle(p, runs, colours)),
     ]
+    if any(c.role("vehicle_position") is not None for c in runs):
+        jobs.append(("ee_world.png", lambda p: _stacked(
+            p, runs, colours, "ee_world", None, axes, "m",
+            "End-effector position in the world frame")))
     written = []
     for name, draw in jobs:
         if draw(out / name):
