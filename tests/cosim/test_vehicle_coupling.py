@@ -31,6 +31,8 @@ from uvms_cosim.model.parameters import (
 )
 from uvms_cosim.model.trajectory import SinusoidalTrajectory
 from uvms_cosim.model.vehicle import VehicleModel, initial_state
+from uvms_cosim.studies.momentum import free_floating_system
+from uvms_cosim.studies.run_metrics import run_metrics
 
 H = 1e-3
 STOP = 10.0
@@ -149,8 +151,6 @@ SHIPPED = ["free-floating", "uvms-rexrov-nn", "uvms-rexrov-pd", "uvms-bluerov-nn
 def test_shipped_vehicle_scenarios_run_and_report_the_vehicle(fmus, name):
     """Every input connected (strict), a short run completes, and the vehicle metrics
     are there; the mount pose of the arm and the vehicle agree."""
-    from uvms_cosim.studies.run_metrics import run_metrics
-
     path = Path(__file__).resolve().parents[2] / "scenarios" / f"{name}.toml"
     prepared = prepare(path, fmu_dir=next(iter(fmus.values())).parent, build=False,
                        stop=0.05)
@@ -189,3 +189,43 @@ def test_in_process_refuses_the_moving_base():
     with pytest.raises(ScenarioError, match=r"components\.plant\.parameters\.moving_base: "
                                             "--in-process runs the paper's fixed base only"):
         prepare(paper, in_process=True, overrides=["plant.moving_base=true"])
+
+
+SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+
+
+@pytest.fixture(scope="module")
+def free_floating(fmus):
+    folder = next(iter(fmus.values())).parent
+    runs = {}
+    for step in (1e-3, 5e-4):
+        prepared = prepare(SCENARIOS_DIR / "free-floating.toml", fmu_dir=folder, build=False,
+                           stop=1.0, step=step)
+        result = execute(prepared, progress=False)
+        runs[step] = (prepared, run_metrics(prepared, result, []))
+    return runs
+
+
+def test_free_floating_momentum_drift_falls_with_the_step(free_floating):
+    """The exchange keeps the momentum of vehicle and arm to its order: halving the
+    step must cut the drift at least fourfold (a sign, frame or missing-term error
+    would leave a drift that does not fall)."""
+    coarse = free_floating[1e-3][1]["momentum_drift"]
+    fine = free_floating[5e-4][1]["momentum_drift"]
+    assert 0.0 < fine <= coarse / 4.0
+    assert coarse < 1e-2
+    assert free_floating[1e-3][1]["vehicle_max_offset"] > 1e-4  # the vehicle moved
+
+
+def test_a_run_in_water_has_no_momentum_drift(fmus):
+    folder = next(iter(fmus.values())).parent
+    prepared = prepare(SCENARIOS_DIR / "uvms-rexrov-pd.toml", fmu_dir=folder, build=False)
+    assert free_floating_system(prepared.system) is None
+    prepared = prepare(SCENARIOS_DIR / "free-floating.toml", fmu_dir=folder, build=False,
+                       overrides=["vehicle.gravity=9.81"])
+    assert free_floating_system(prepared.system) is None
+    prepared = prepare(SCENARIOS_DIR / "free-floating.toml", fmu_dir=folder, build=False,
+                       overrides=["vehicle.tau[2]=1.0"])
+    assert free_floating_system(prepared.system) is None
+    prepared = prepare(SCENARIOS_DIR / "free-floating.toml", fmu_dir=folder, build=False)
+    assert free_floating_system(prepared.system) is not None

@@ -1,20 +1,16 @@
-"""The vehicle metrics and the momentum balance of a free-floating run."""
+"""The vehicle metrics from recorded signals (the runs that produce them:
+``tests/cosim/test_vehicle_coupling.py``)."""
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from uvms_cosim.cosim.service import execute, prepare
 from uvms_cosim.model.spatial import rotation_to_quaternion, rpy_to_rotation
 from uvms_cosim.studies.metrics import compute_metrics
-from uvms_cosim.studies.momentum import free_floating_system
-from uvms_cosim.studies.run_metrics import run_metrics
 
-SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 ROLES = {"vehicle_position": ("vehicle", "position"),
          "vehicle_quaternion": ("vehicle", "quaternion"),
          "ee_world": ("plant", "ee_world"), "ee_d": ("traj", "ee_d")}
@@ -49,40 +45,3 @@ def test_offset_tilt_and_world_end_effector_error():
     # On the fixed base the world is frame 0: rms_ee_world is the error against ee_d.
     fixed = compute_metrics(time, _signals(position, quaternion, ee_d + offset, ee_d), ROLES)
     assert fixed["rms_ee_world"] == pytest.approx(0.05, rel=1e-12)
-
-
-@pytest.fixture(scope="module")
-def free_floating(fmus):
-    folder = next(iter(fmus.values())).parent
-    runs = {}
-    for step in (1e-3, 5e-4):
-        prepared = prepare(SCENARIOS / "free-floating.toml", fmu_dir=folder, build=False,
-                           stop=1.0, step=step)
-        result = execute(prepared, progress=False)
-        runs[step] = (prepared, run_metrics(prepared, result, []))
-    return runs
-
-
-def test_free_floating_momentum_drift_falls_with_the_step(free_floating):
-    """The exchange keeps the momentum of vehicle and arm to its order: halving the
-    step must cut the drift at least fourfold (a sign, frame or missing-term error
-    would leave a drift that does not fall)."""
-    coarse = free_floating[1e-3][1]["momentum_drift"]
-    fine = free_floating[5e-4][1]["momentum_drift"]
-    assert 0.0 < fine <= coarse / 4.0
-    assert coarse < 1e-2
-    assert free_floating[1e-3][1]["vehicle_max_offset"] > 1e-4  # the vehicle moved
-
-
-def test_a_run_in_water_has_no_momentum_drift(fmus):
-    folder = next(iter(fmus.values())).parent
-    prepared = prepare(SCENARIOS / "uvms-rexrov-pd.toml", fmu_dir=folder, build=False)
-    assert free_floating_system(prepared.system) is None
-    prepared = prepare(SCENARIOS / "free-floating.toml", fmu_dir=folder, build=False,
-                       overrides=["vehicle.gravity=9.81"])
-    assert free_floating_system(prepared.system) is None
-    prepared = prepare(SCENARIOS / "free-floating.toml", fmu_dir=folder, build=False,
-                       overrides=["vehicle.tau[2]=1.0"])
-    assert free_floating_system(prepared.system) is None
-    prepared = prepare(SCENARIOS / "free-floating.toml", fmu_dir=folder, build=False)
-    assert free_floating_system(prepared.system) is not None
