@@ -92,7 +92,7 @@ def test_compare_marks_the_failed_run_in_every_row(tmp_path, fmu_dir):
     lines = (out / "metrics.md").read_text(encoding="utf-8").splitlines()
     assert lines[0] == "| metric | unit | paper-nn | paper-pd |"
     rows = [line for line in lines[2:] if line.startswith("| ")]
-    assert len(rows) == 13
+    assert len(rows) == 17  # ORDER, the four vehicle metrics included
     for row in rows:
         nn_cell, pd_cell = [c.strip() for c in row.strip("|").split("|")][2:]
         assert nn_cell == "PARTIAL", row
