@@ -66,6 +66,8 @@ class MovingBasePlant:
         self.x: list[float] = []
         self.base: FloatArray | None = None
         self._cache: tuple | None = None
+        self._previous: tuple[float, FloatArray] | None = None
+        self._ee: tuple[list[float], FloatArray] | None = None
         self.reset()
 
     def reset(self, time: float = 0.0) -> None:
@@ -180,13 +182,19 @@ class MovingBasePlant:
 
     def end_effector(self) -> list[float]:
         """End-effector position in frame 0, (3,), m."""
-        return [float(v) for v in self.arm.end_effector(self.x[0:3])]
+        return [float(v) for v in self._end_effector()]
+
+    def _end_effector(self) -> FloatArray:
+        # Read twice per communication point (frame 0 and world): once per state.
+        if self._ee is None or self._ee[0] != self.x:
+            self._ee = (list(self.x), self.arm.end_effector(self.x[0:3]))
+        return self._ee[1]
 
     def end_effector_world(self, position: Sequence[float], quaternion: Sequence[float]
                            ) -> list[float]:
         """The end effector in the world for the vehicle's position and attitude, (3,), m."""
         rot = quaternion_to_rotation(_unit(quaternion))
-        local = self.mount.position + self.mount.rotation @ self.arm.end_effector(self.x[0:3])
+        local = self.mount.position + self.mount.rotation @ self._end_effector()
         return [float(v) for v in np.asarray(position, dtype=float) + rot @ local]
 
     # ------------------------------------------------------------------ state
