@@ -24,6 +24,7 @@ from uvms_cosim.model.moving_base import (
     MovingBaseArm,
     slender_added_mass,
     speed_moments,
+    speed_moments_floats,
 )
 from uvms_cosim.model.parameters import (
     VEHICLE_PRESETS,
@@ -538,3 +539,59 @@ def test_heavy_vehicle_is_the_fixed_base_arm():
         worst = max(worst, np.abs(x[13:16] - q).max())
     assert np.abs(q - [0.0, 1.0, 0.0]).max() > 0.5  # the arm swung
     assert worst < 1e-7  # 2.8e-8 measured; it scales as 1 / (vehicle mass)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_momentum_is_the_multibody_trees(case):
+    """The world momentum of VehicleArmSystem.momentum equals Pinocchio's of the tree
+    (rigid bodies only), at random states, and the arm's share is its links' alone."""
+    vp, ap, mp = CASES[case]
+    vp = with_(vp, added_mass=ZERO6, linear_damping=ZERO6, quadratic_damping=ZERO6)
+    ap = with_(ap, hydrodynamics=False)
+    ours, ref = system(vp, ap, mp), Reference(vp, ap, mp)
+    rng = np.random.default_rng(RNG_SEED)
+    for _ in range(5):
+        x = np.concatenate([initial_state(rng.normal(size=3), rng.normal(size=4),
+                                          rng.normal(size=6)), rng.normal(size=6)])
+        lin, ang, arm_lin, arm_ang = ours.momentum(x)
+        lin_ref, ang_ref = tree_momentum(ref, x)
+        scale = np.abs(lin_ref).max() + np.abs(ang_ref).max()
+        assert np.abs(lin - lin_ref).max() <= 1e-13 * scale
+        assert np.abs(ang - ang_ref).max() <= 1e-13 * scale
+        # With the vehicle's own mass nearly zero, what remains is the arm's.
+        light = system(with_(vp, mass=1e-12, inertia=(1e-12,) * 3), ap, mp)
+        lin_l, ang_l, _, _ = light.momentum(x)
+        np.testing.assert_allclose(lin_l, arm_lin, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(ang_l, arm_ang, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("hydrodynamics", [True, False])
+def test_float_recursion_is_the_inverse_dynamics(hydrodynamics):
+    """MovingBaseArm.bias (the plant's hot path, on floats) equals inverse_dynamics at
+    ddq = 0, at random states that take both branches of the drag integrals."""
+    rng = np.random.default_rng(RNG_SEED)
+    for ap in (ArmParameters(hydrodynamics=hydrodynamics),
+               ArmParameters(**SMALL_ARM, hydrodynamics=hydrodynamics)):
+        arm = MovingBaseArm(ap)
+        for k in range(60):
+            q, dq = rng.normal(size=3), rng.normal(size=3) * (3.0 if k % 2 else 1e-3)
+            base = BaseMotion(rng.normal(size=6), rng.normal(size=3) * 5.0, rng.normal(size=3))
+            acc = rng.normal(size=6)
+            tau, wrench = arm.inverse_dynamics(q, dq, np.zeros(3), base, acc)
+            got_tau, got_wrench = arm.bias(q, dq, base, acc)
+            scale = np.abs(np.concatenate([tau, wrench])).max()
+            assert np.abs(np.array(got_tau) - tau).max() <= 1e-13 * scale
+            assert np.abs(np.array(got_wrench) - wrench).max() <= 1e-13 * scale
+            assert arm.bias_torques(q, dq, base, acc) == got_tau
+
+
+def test_float_speed_moments_take_the_same_branches():
+    nodes = [(0.5 * (x + 1.0), 0.5 * w) for x, w in zip(*np.polynomial.legendre.leggauss(20))]
+    cases = [((0.3, 0.0, 0.1), (0.0, 0.0, 0.0)),  # uniform speed
+             ((0.3, -0.2, 0.0), (-0.5, 0.4, 0.0)),  # closest approach on the link
+             ((5.0, 0.0, 0.0), (0.01, 0.02, 0.0)),  # far away: quadrature
+             ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))]  # zero at the root
+    for a, b in cases:
+        np.testing.assert_allclose(speed_moments_floats(a, b, 1.0, nodes),
+                                   speed_moments(np.array(a), np.array(b), 1.0, nodes),
+                                   rtol=1e-14, atol=1e-16)

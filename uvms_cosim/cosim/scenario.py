@@ -68,7 +68,8 @@ Value = float | int | bool | str
 ALGORITHMS = ("gauss-seidel", "jacobi")
 """Communication algorithms of the master (see :mod:`uvms_cosim.cosim.master`)."""
 
-ROLES = ("q", "q_d", "ee", "ee_d", "u", "i", "W1_norm", "W2_norm", "V1")
+ROLES = ("q", "q_d", "ee", "ee_d", "u", "i", "W1_norm", "W2_norm", "V1", "dq", "ee_world",
+         "vehicle_position", "vehicle_quaternion", "vehicle_nu")
 """Signal roles that the metrics and figures look for."""
 
 # Which built-in model provides which role, used when a scenario has no [metrics].
@@ -78,6 +79,9 @@ _ROLE_SOURCES = {
     "u": (("NNController", "PDController"), "u_e"),
     "W1_norm": ("NNController", "W1_norm"), "W2_norm": ("NNController", "W2_norm"),
     "V1": ("NNController", "V1"),
+    "dq": ("UvmsArm", "dq"), "ee_world": ("UvmsArm", "ee_world"),
+    "vehicle_position": ("Vehicle", "position"), "vehicle_quaternion": ("Vehicle", "quaternion"),
+    "vehicle_nu": ("Vehicle", "nu"),
 }
 
 _INSTANCE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
@@ -172,6 +176,8 @@ class ModelInfo:
     path : the .fmu file, when the info was read from one.
     fmi_version : "2.0", or "3.0" (then ``guid`` is the instantiation token, and each
         element of an array variable ``q`` is a scalar ``q[1]``, ``q[2]``, ... here).
+    enabled_by : input name -> the Boolean parameter without which a built-in FMU
+        ignores that input (its declaration's ``enabled_by``).
     """
 
     model_name: str
@@ -181,6 +187,7 @@ class ModelInfo:
     dependencies: dict[str, frozenset[str] | None] = field(default_factory=dict)
     path: Path | None = None
     fmi_version: str = "2.0"
+    enabled_by: dict[str, str] = field(default_factory=dict)
 
     def inputs_of(self, output: str) -> frozenset[str]:
         """The inputs that output ``output`` depends on at the same instant."""
@@ -201,6 +208,17 @@ class ModelInfo:
         while f"{name}[{len(out) + 1}]" in self.variables:
             out.append(f"{name}[{len(out) + 1}]")
         return out or None
+
+
+def _input_used(model: ModelInfo, values: Mapping[str, Value], name: str) -> bool:
+    """False for an input that the FMU ignores because its ``enabled_by`` parameter
+    is off (as set in ``values``, else its start value)."""
+    switch = model.enabled_by.get(name)
+    if switch is None:
+        return True
+    value = values.get(switch, model.variables[switch].start)
+    # A start value read from a model description is its text.
+    return value.strip() == "true" if isinstance(value, str) else bool(value)
 
 
 def _unit_of(variable) -> str | None:
@@ -249,7 +267,20 @@ def read_model_info(path: Path) -> ModelInfo:
             else frozenset(d.name for d in deps if d.causality == "input")
         )
     return ModelInfo(md.modelName, md.coSimulation.modelIdentifier, md.guid, variables,
-                     dependencies, Path(path))
+                     dependencies, Path(path),
+                     enabled_by=_enabled_by(md.modelName, md.generationTool or "", variables))
+
+
+def _enabled_by(model_name: str, tool: str, variables: Mapping[str, VariableInfo]
+                ) -> dict[str, str]:
+    """The declared ``enabled_by`` of the inputs of a built-in FMU (none for others)."""
+    from ..fmi.declarations import COMPONENTS  # variable table only, no physics
+
+    decl = COMPONENTS.get(model_name)
+    if decl is None or not tool.startswith("uvms-cosim"):
+        return {}
+    return {v.name: v.enabled_by for v in decl.variables
+            if v.enabled_by and v.name in variables and v.enabled_by in variables}
 
 
 FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
@@ -290,7 +321,8 @@ def _model_info3(md, path: Path) -> ModelInfo:
         for name in elements_of[unknown.variable.name]:
             dependencies[name] = inputs
     return ModelInfo(md.modelName, md.coSimulation.modelIdentifier, md.guid, variables,
-                     dependencies, path, "3.0")
+                     dependencies, path, "3.0",
+                     _enabled_by(md.modelName, md.generationTool or "", variables))
 
 
 def _indices(sizes: list[int]) -> list[tuple[int, ...]]:
@@ -311,9 +343,9 @@ def builtin_model_info(name: str) -> ModelInfo:
     for vr, v in enumerate(decl.variables):
         variables[v.name] = VariableInfo(v.name, v.type, v.causality, v.variability, vr,
                                          v.unit or None, v.start)
-    none: frozenset[str] = frozenset()
-    deps = {n: (None if decl.direct_feedthrough else none) for n in decl.names("output")}
-    return ModelInfo(name, name, "", variables, deps)
+    deps = {v.name: frozenset(v.depends) for v in decl.variables if v.causality == "output"}
+    enabled = {v.name: v.enabled_by for v in decl.variables if v.enabled_by}
+    return ModelInfo(name, name, "", variables, deps, enabled_by=enabled)
 
 
 # --------------------------------------------------------------------------- the file
@@ -611,12 +643,15 @@ class System:
     def unconnected(self) -> dict[str, tuple[str, ...]]:
         """Instance -> its inputs that no connection feeds and the scenario gives no
         value (they stay at their start values), in declaration order; only instances
-        that have such inputs."""
+        that have such inputs. An input that the FMU ignores unless a Boolean
+        parameter is set (``ModelInfo.enabled_by``) counts only when it is set."""
         fed = {(c.dst, c.dst_var) for c in self.connections}
         out = {}
         for inst, model in self.models.items():
+            values = self.values[inst]
             names = tuple(n for n in model.names("input")
-                          if (inst, n) not in fed and n not in self.values[inst])
+                          if (inst, n) not in fed and n not in values
+                          and _input_used(model, values, n))
             if names:
                 out[inst] = names
         return out

@@ -1,4 +1,4 @@
-"""The pythonfmu slaves of the four FMI 2.0 FMUs.
+"""The pythonfmu slaves of the FMI 2.0 FMUs.
 
 Each FMU's slave module (``fmus/<Name>/<name>_slave.py``) only names one of the
 classes below. Each joins the component's logic of ``slave_logic.py`` (values, core
@@ -31,11 +31,14 @@ from .slave_logic import (
     PDControllerLogic,
     PlantLogic,
     TrajectoryLogic,
+    VehicleControllerLogic,
+    VehicleLogic,
     failure_cause,
 )
 
 __all__ = ["STATE_FORMAT", "ComponentSlave", "NNControllerSlave", "PDControllerSlave",
-           "PlantSlave", "TrajectorySlave", "failure_cause"]
+           "PlantSlave", "TrajectorySlave", "VehicleControllerSlave", "VehicleSlave",
+           "failure_cause"]
 
 _PYTHONFMU_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
@@ -86,3 +89,11 @@ class NNControllerSlave(NNControllerLogic, ComponentSlave):
 
 class PDControllerSlave(PDControllerLogic, ComponentSlave):
     """The PDController FMU (FMI 2.0)."""
+
+
+class VehicleSlave(VehicleLogic, ComponentSlave):
+    """The Vehicle FMU (FMI 2.0)."""
+
+
+class VehicleControllerSlave(VehicleControllerLogic, ComponentSlave):
+    """The VehicleController FMU (FMI 2.0)."""
