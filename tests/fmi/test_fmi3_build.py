@@ -55,9 +55,14 @@ def test_vector_elements_must_be_consecutive_and_alike():
         array_variables(_component(a1, a2, b, a1))
     with pytest.raises(ValueError, match=r"a: element a\[2\] where a\[1\] was expected"):
         array_variables(_component(a1, b, a2))
-    other_unit = Variable("a[2]", "Real", "input", "s", "A, joint/axis 2", 0.0)
-    with pytest.raises(ValueError, match=r"a: a\[2\] has unit 's', a\[1\] has 'm'"):
-        array_variables(_component(a1, other_unit))
+    other_type = Variable("a[2]", "Integer", "input", "m", "A, joint/axis 2", 0)
+    with pytest.raises(ValueError, match=r"a: a\[2\] has type 'Integer', a\[1\] has 'Real'"):
+        array_variables(_component(a1, other_type))
+    # One unit per FMI 3.0 array: mixed units (a twist) leave it out and say them.
+    other_unit = Variable("a[2]", "Real", "input", "rad/s", "A, joint/axis 2", 0.0)
+    (mixed,) = array_variables(_component(a1, other_unit))
+    assert mixed.unit == ""
+    assert mixed.description.endswith("(element units: m, rad/s)")
 
 
 # ------------------------------------------------------------------ the built FMUs

@@ -210,9 +210,10 @@ class ModelInfo:
         return out or None
 
 
-def _input_used(model: ModelInfo, values: Mapping[str, Value], name: str) -> bool:
-    """False for an input that the FMU ignores because its ``enabled_by`` parameter
-    is off (as set in ``values``, else its start value)."""
+def in_use(model: ModelInfo, values: Mapping[str, Value], name: str) -> bool:
+    """False for an input that the FMU ignores, or an output that carries nothing of
+    its own, because its ``enabled_by`` parameter is off (as set in ``values``, else
+    its start value)."""
     switch = model.enabled_by.get(name)
     if switch is None:
         return True
@@ -651,7 +652,7 @@ class System:
             values = self.values[inst]
             names = tuple(n for n in model.names("input")
                           if (inst, n) not in fed and n not in values
-                          and _input_used(model, values, n))
+                          and in_use(model, values, n))
             if names:
                 out[inst] = names
         return out
@@ -995,17 +996,22 @@ def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
                 raise ScenarioError(file, entry, f"input '{inst}.{clash[0]}' is connected; it "
                                     "cannot also be given a value")
 
+    def recorded_outputs(inst: str) -> list[tuple[str, str]]:
+        # All the outputs of an instance, but those its parameters switch off.
+        model = models[inst]
+        return [(inst, n) for n in model.names("output")
+                if model.variables[n].type in EXCHANGED_TYPES
+                and in_use(model, values[inst], n)]
+
     record: list[tuple[str, str]] = []
     if scenario.record is None:
-        for inst, model in models.items():
-            record += [(inst, n) for n in model.names("output")
-                       if model.variables[n].type in EXCHANGED_TYPES]
+        for inst in models:
+            record += recorded_outputs(inst)
     else:
         for k, item in enumerate(scenario.record, 1):
             entry = f"record #{k} (\"{item}\")"
             if item in models:
-                record += [(item, n) for n in models[item].names("output")
-                           if models[item].variables[n].type in EXCHANGED_TYPES]
+                record += recorded_outputs(item)
                 continue
             inst, var = _split(file, entry, item, models)
             for n in _expand(file, entry, models, inst, var, "output"):
@@ -1021,7 +1027,8 @@ def resolve(scenario: Scenario, models: Mapping[str, ModelInfo],
 
     roles = _roles(scenario, models)
     for inst, base in roles.values():
-        record += [(inst, n) for n in models[inst].expand(base)]
+        record += [(inst, n) for n in models[inst].expand(base)
+                   if in_use(models[inst], values[inst], n)]
     record = list(dict.fromkeys(record))
     system = System(scenario, models, values, tuple(connections), tuple(record), roles)
     if (strict or scenario.experiment.strict) and system.unconnected_text():

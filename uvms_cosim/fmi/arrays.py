@@ -62,7 +62,7 @@ def _array(base: str, members: list[tuple[int, Variable]]) -> ArrayVariable:
     for k, (_, v) in enumerate(members, start=1):
         if v.name != f"{base}[{k}]":
             raise ValueError(f"{base}: element {v.name} where {base}[{k}] was expected")
-        for field in ("type", "causality", "unit"):
+        for field in ("type", "causality"):
             if getattr(v, field) != getattr(first, field):
                 raise ValueError(f"{base}: {v.name} has {field} {getattr(v, field)!r}, "
                                  f"{first.name} has {getattr(first, field)!r}")
@@ -71,8 +71,15 @@ def _array(base: str, members: list[tuple[int, Variable]]) -> ArrayVariable:
     description = first.description.removesuffix(suffix)
     if texts != [element_description(description, k) for k in range(1, len(texts) + 1)]:
         description = os.path.commonprefix(texts).rstrip(" ,") or first.description
+    units = [v.unit for _, v in members]
+    unit = first.unit
+    if len(set(units)) > 1:
+        # An FMI 3.0 array has one unit: a vector of mixed units (a twist, a wrench)
+        # gets none, and its description names the unit of each element.
+        unit = ""
+        description = f"{description} (element units: {', '.join(u or '1' for u in units)})"
     starts = None if first.start is None else tuple(v.start for _, v in members)
-    return ArrayVariable(base, first.type, first.causality, first.unit, first.variability,
+    return ArrayVariable(base, first.type, first.causality, unit, first.variability,
                          description, tuple(k for k, _ in members), len(members), starts)
 
 
@@ -83,8 +90,8 @@ def array_variables(component: Component) -> tuple[ArrayVariable, ...]:
     ------
     ValueError
         When the elements of a vector are not consecutive, not numbered 1..n, or
-        differ in type, causality, unit or description (apart from the element
-        suffix), or a vector and a scalar share a name.
+        differ in type or causality, or a vector and a scalar share a name. Elements
+        of different units make an array without a unit (see the description).
     """
     out: list[ArrayVariable] = []
     seen: set[str] = set()

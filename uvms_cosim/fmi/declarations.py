@@ -42,8 +42,10 @@ class Variable:
     depends : for an output, the inputs it depends on at the same instant.
     initial_depends : for an output, the inputs it depends on in initialization mode
         besides ``depends``.
-    enabled_by : for an input, the Boolean parameter without which the FMU ignores it
-        ("" when it is always used); such an input need not be connected otherwise.
+    enabled_by : the Boolean parameter without which the FMU ignores this input or
+        this output carries nothing of its own (zero, or a copy of another output);
+        "" when it is always in use. Such an input need not be connected, and such an
+        output is left out of a scenario's default record, while the parameter is off.
     """
 
     name: str
@@ -188,17 +190,19 @@ def _uvms_arm() -> Component:
         *_vector("w", "output", "N.m", "External disturbance torque of eq. 2"),
         *_series("mount_inertia", "output", _SYMMETRIC_UNITS, _SYMMETRIC,
                  "Apparent inertia Lambda of the arm at frame 0, upper triangle "
-                 "(moving base; 0 on a fixed base)", initial_depends=base_motion),
+                 "(moving base; 0 on a fixed base)", initial_depends=base_motion,
+                 enabled_by=moving),
         *_series("mount_bias", "output", _units6("N", "N.m"), _AXES6,
                  "Bias wrench b at frame 0: the base pushes the arm with Lambda A0 + b "
-                 "(moving base; 0 on a fixed base)", initial_depends=base_motion),
+                 "(moving base; 0 on a fixed base)", initial_depends=base_motion,
+                 enabled_by=moving),
         *_series("mount_wrench", "output", _units6("N", "N.m"), _AXES6,
                  "Wrench of the arm on the vehicle at frame 0, -(Lambda A0 + b) "
                  "(moving base; 0 on a fixed base)",
-                 depends=(*base_motion, *_names("base_nu_dot", 6))),
+                 depends=(*base_motion, *_names("base_nu_dot", 6)), enabled_by=moving),
         *_series("ee_world", "output", ("m",) * 3, _XYZ,
                  "End-effector position in the world (frame 0 on a fixed base)",
-                 depends=base_pose),
+                 depends=base_pose, enabled_by=moving),
         *_arm_motor_parameters("", plant.arm, plant.motor, "Plant"),
         *_real("w_min", "parameter", "N.m", "Lower bound of the interaction torque", d.w_min),
         *_real("w_max", "parameter", "N.m", "Upper bound of the interaction torque", d.w_max),

@@ -33,10 +33,12 @@ from .slave_logic import (
     PDControllerLogic,
     PlantLogic,
     TrajectoryLogic,
+    VehicleControllerLogic,
+    VehicleLogic,
 )
 
 __all__ = ["ComponentSlave3", "Fmi3Slave", "NNControllerSlave3", "PDControllerSlave3",
-           "PlantSlave3", "TrajectorySlave3"]
+           "PlantSlave3", "TrajectorySlave3", "VehicleControllerSlave3", "VehicleSlave3"]
 
 _PYTHONFMU3_TYPES = {"Float64": Float64, "Int32": Int32, "Boolean": Boolean}
 _PLANS_KEPT = 64
@@ -157,3 +159,11 @@ class NNControllerSlave3(NNControllerLogic, ComponentSlave3):
 
 class PDControllerSlave3(PDControllerLogic, ComponentSlave3):
     """The PDController FMU (FMI 3.0)."""
+
+
+class VehicleSlave3(VehicleLogic, ComponentSlave3):
+    """The Vehicle FMU (FMI 3.0)."""
+
+
+class VehicleControllerSlave3(VehicleControllerLogic, ComponentSlave3):
+    """The VehicleController FMU (FMI 3.0)."""

@@ -266,6 +266,10 @@ PARTIAL_CELL = "PARTIAL"
 cover only the part before the failure and would read as a result."""
 
 
+VEHICLE_KEYS = ("vehicle_max_offset", "vehicle_max_tilt", "rms_ee_world", "momentum_drift")
+"""The metrics of a run with a vehicle; None in every other run."""
+
+
 def metrics_table(runs: Sequence[tuple[str, Mapping]]) -> str:
     """A markdown table of the metrics of one or more runs, side by side.
 
@@ -278,7 +282,9 @@ def metrics_table(runs: Sequence[tuple[str, Mapping]]) -> str:
     header = "| metric | unit | " + " | ".join(label for label, _ in runs) + " |"
     rule = "|---|---|" + "---|" * len(runs)
     lines = [header, rule]
-    keys = [k for k in ORDER if any(k in m for _, m in runs)]
+    # The vehicle's rows only when a run has a vehicle (a fixed-base run has none).
+    keys = [k for k in ORDER if any(k in m for _, m in runs)
+            and (k not in VEHICLE_KEYS or any(m.get(k) is not None for _, m in runs))]
     for key in keys:
         cells = [PARTIAL_CELL if m.get("partial") else _format(m.get(key)) for _, m in runs]
         lines.append(f"| {key} | {UNITS.get(key, '')} | " + " | ".join(cells) + " |")
