@@ -73,20 +73,29 @@ def _unit_definitions(arrays: tuple[ArrayVariable, ...]) -> ET.Element:
 
 
 def _model_structure(component: Component, arrays: tuple[ArrayVariable, ...]) -> ET.Element:
-    inputs = [vr for vr, a in enumerate(arrays) if a.causality == "input"]
-    params = [vr for vr, a in enumerate(arrays) if a.causality == "parameter"]
-    outputs = [vr for vr, a in enumerate(arrays) if a.causality == "output"]
-    feedthrough = inputs if component.direct_feedthrough else []
+    scalars = component.variables
+    array_of = {scalars[k].name: vr for vr, a in enumerate(arrays) for k in a.elements}
+    params = {vr for vr, a in enumerate(arrays) if a.causality == "parameter"}
+    outputs = [(vr, a) for vr, a in enumerate(arrays) if a.causality == "output"]
+
+    def inputs_of(a: ArrayVariable, initial: bool) -> set[int]:
+        # An array depends on the arrays of the inputs any of its elements depends on.
+        names = {n for k in a.elements
+                 for n in (*scalars[k].depends, *(scalars[k].initial_depends if initial
+                                                 else ()))}
+        return {array_of[n] for n in names}
+
     node = ET.Element("ModelStructure")
-    for vr in outputs:
+    for vr, a in outputs:
         # dependencies="" states that the output depends on no input at all.
         ET.SubElement(node, "Output", valueReference=str(vr),
-                      dependencies=" ".join(map(str, feedthrough)))
+                      dependencies=" ".join(map(str, sorted(inputs_of(a, False)))))
     # In co-simulation the initial unknowns are the outputs with initial="calculated";
-    # their knowns are the parameters and, with direct feedthrough, the inputs.
-    for vr in outputs:
+    # their knowns are the parameters and the inputs they depend on (at the same
+    # instant, or in initialization mode only).
+    for vr, a in outputs:
         ET.SubElement(node, "InitialUnknown", valueReference=str(vr),
-                      dependencies=" ".join(map(str, sorted(feedthrough + params))))
+                      dependencies=" ".join(map(str, sorted(inputs_of(a, True) | params))))
     return node
 
 
