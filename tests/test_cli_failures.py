@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from uvms_cosim.studies.metrics import ORDER, VEHICLE_KEYS
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 DIVERGED = ("plant (UvmsArm): fmi2DoStep at t = 0.2 s: the arm's state is not finite after "
@@ -92,7 +94,8 @@ def test_compare_marks_the_failed_run_in_every_row(tmp_path, fmu_dir):
     lines = (out / "metrics.md").read_text(encoding="utf-8").splitlines()
     assert lines[0] == "| metric | unit | paper-nn | paper-pd |"
     rows = [line for line in lines[2:] if line.startswith("| ")]
-    assert len(rows) == 17  # ORDER, the four vehicle metrics included
+    # Every metric but the vehicle's, which a run without a vehicle does not show.
+    assert len(rows) == len(ORDER) - len(VEHICLE_KEYS)
     for row in rows:
         nn_cell, pd_cell = [c.strip() for c in row.strip("|").split("|")][2:]
         assert nn_cell == "PARTIAL", row

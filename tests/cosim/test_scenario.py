@@ -79,8 +79,12 @@ def test_shipped_scenarios_resolve(name):
     for inst, model in system.models.items():
         used = [n for n in model.names("input") if n not in model.enabled_by]
         assert {(inst, n) for n in used} <= fed
-    assert set(system.models["plant"].enabled_by) == {
-        v for v in system.models["plant"].names("input") if v.startswith("base_")}
+    plant = system.models["plant"]
+    assert set(plant.enabled_by) == {
+        *(v for v in plant.names("input") if v.startswith("base_")),
+        *(v for v in plant.names("output") if v.startswith(("mount_", "ee_world")))}
+    # On the fixed base the mount's outputs carry nothing: no default record of them.
+    assert not [v for i, v in system.record if i == "plant" and v in plant.enabled_by]
     assert system.unconnected == {}
 
 

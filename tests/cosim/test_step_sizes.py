@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from uvms_cosim.cosim.service import execute, prepare
-from uvms_cosim.studies.metrics import ORDER, metrics_table
+from uvms_cosim.studies.metrics import ORDER, VEHICLE_KEYS, metrics_table
 from uvms_cosim.studies.run_metrics import run_metrics
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -60,7 +60,8 @@ def test_in_process_a_run_finishes_or_ends_as_a_marked_partial_result(tmp_path, 
     result = execute(prepared, progress=False)
     check_outcome(result, step)
     table = metrics_table([(name, run_metrics(prepared, result, []))]).splitlines()
-    rows = table[2:2 + len(ORDER)]
+    rows = [line for line in table[2:] if line.startswith("| ")]
+    assert len(rows) == len(ORDER) - len(VEHICLE_KEYS)  # no vehicle here
     if result.partial is None:
         assert not any("PARTIAL" in row for row in rows)
     else:

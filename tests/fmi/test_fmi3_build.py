@@ -115,19 +115,39 @@ def test_model_structure_has_outputs_initial_unknowns_and_dependencies(fmus3, na
     component = COMPONENTS[name]
     declared = fmi3_variables(component)
     vr = {a.name: k for k, a in enumerate(declared)}
+    base = {v.name: v.name.split("[")[0] for v in component.variables}
     structure = _model_description(fmus3[name]).find("ModelStructure")
-    outputs = [vr[a.name] for a in declared if a.causality == "output"]
-    inputs = [vr[a.name] for a in declared if a.causality == "input"]
+    outputs = [a for a in declared if a.causality == "output"]
     params = [vr[a.name] for a in declared if a.causality == "parameter"]
-    feedthrough = inputs if component.direct_feedthrough else []
+
+    def arrays_of(names) -> list[int]:
+        return sorted({vr[base[n]] for n in names})
+
     out_nodes = structure.findall("Output")
-    assert [int(n.get("valueReference")) for n in out_nodes] == outputs
-    for node in out_nodes:
-        assert [int(d) for d in node.get("dependencies").split()] == feedthrough
+    assert [int(n.get("valueReference")) for n in out_nodes] == [vr[a.name] for a in outputs]
     initial = structure.findall("InitialUnknown")
-    assert [int(n.get("valueReference")) for n in initial] == outputs
-    for node in initial:
-        assert [int(d) for d in node.get("dependencies").split()] == sorted(feedthrough + params)
+    assert [int(n.get("valueReference")) for n in initial] == [vr[a.name] for a in outputs]
+    for a, node, init in zip(outputs, out_nodes, initial):
+        elements = [component.variables[k] for k in a.elements]
+        depends = arrays_of(n for v in elements for n in v.depends)
+        assert [int(d) for d in node.get("dependencies").split()] == depends, a.name
+        knowns = sorted({*arrays_of(n for v in elements
+                                    for n in (*v.depends, *v.initial_depends)), *params})
+        assert [int(d) for d in init.get("dependencies").split()] == knowns, a.name
+
+
+def test_dependencies_of_the_plant_and_a_controller():
+    """What the 3.0 model structure says, for the outputs whose feedthrough matters."""
+    def depends(component: str, output: str) -> set[str]:
+        scalars = COMPONENTS[component].variables
+        (a,) = [a for a in fmi3_variables(COMPONENTS[component]) if a.name == output]
+        return {n.split("[")[0] for k in a.elements for n in scalars[k].depends}
+
+    assert depends("UvmsArm", "q") == set()  # the paper's loop needs no iteration
+    assert depends("UvmsArm", "mount_wrench") == {"base_quaternion", "base_nu",
+                                                  "base_nu_dot"}
+    assert depends("NNController", "u_e") == {
+        a.name for a in fmi3_variables(COMPONENTS["NNController"]) if a.causality == "input"}
 
 
 def test_fmpy_runs_the_plant_with_array_inputs_and_parameters(fmus3):
