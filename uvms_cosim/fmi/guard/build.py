@@ -9,6 +9,7 @@ import sys
 import sysconfig
 import tempfile
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -197,12 +198,7 @@ def generate_header(component: Component, model_identifier: str, guid: str,
         f"#define GUARD_GUID {c_string(guid)}",
         f"#define GUARD_FORWARD_LIBRARY {c_string(model_identifier + FORWARD_SUFFIX + '.so')}",
         f"#define GUARD_STANDALONE {int(python.standalone)}",
-        f"#define GUARD_PYTHON_VERSION {c_string(PYTHON_VERSION)}",
-        f"#define GUARD_PYTHONHOME {c_string(python.home)}",
-        f"#define GUARD_PYTHONPATH {c_string(os.pathsep.join(python.path))}",
-        f"#define GUARD_LIBPYTHON_PATH {c_string(str(python.libpython))}",
-        f"#define GUARD_HOME_PATHS {', '.join(c_string(p) for p in python.home_paths)}",
-        f"#define GUARD_STDLIB_PROBE {c_string(python.stdlib_probe)}",
+        *python_defines(python),
         f"#define GUARD_PRELOAD {c_string(python.preload)}",
         f"#define GUARD_PACKED {c_string(python.packed)}",
         f"#define GUARD_CAN_GET_AND_SET_FMU_STATE {int(can_get_and_set_state)}",
@@ -219,14 +215,28 @@ def generate_header(component: Component, model_identifier: str, guid: str,
     return "\n".join(lines)
 
 
-def compile_guard(header: str, output: Path, python: PythonEnvironment,
-                  compiler: str = "gcc") -> None:
-    """Compile ``guard.c`` with the generated header into the shared library ``output``.
+def python_defines(python: PythonEnvironment) -> list[str]:
+    """The lines of a generated guard header that say where the interpreter is (the
+    same for the FMI 2.0 and the FMI 3.0 guard)."""
+    return [
+        f"#define GUARD_PYTHON_VERSION {c_string(PYTHON_VERSION)}",
+        f"#define GUARD_PYTHONHOME {c_string(python.home)}",
+        f"#define GUARD_PYTHONPATH {c_string(os.pathsep.join(python.path))}",
+        f"#define GUARD_LIBPYTHON_PATH {c_string(str(python.libpython))}",
+        f"#define GUARD_HOME_PATHS {', '.join(c_string(p) for p in python.home_paths)}",
+        f"#define GUARD_STDLIB_PROBE {c_string(python.stdlib_probe)}",
+    ]
+
+
+def compile_library(what: str, sources: Mapping[str, Path], header: tuple[str, str],
+                    output: Path, python: PythonEnvironment, compiler: str = "gcc") -> None:
+    """Compile a guard into the shared library ``output``.
 
     Parameters
     ----------
-    header : text of ``guard_model.h`` (see `generate_header`).
-    output : path of the library to write.
+    what : the guard's name in messages ("FMI guard", "FMI 3.0 guard").
+    sources : file name -> file to copy in; the ``.c`` files are compiled, in order.
+    header : (file name, text) of the generated header.
     python : the interpreter; a library for the builder's Python depends on its
         libpython through an rpath, a standalone one on no libpython.
     compiler : the C compiler to run.
@@ -237,18 +247,18 @@ def compile_guard(header: str, output: Path, python: PythonEnvironment,
         When the compiler is missing or fails (its output is in the message).
     """
     if shutil.which(compiler) is None:
-        raise RuntimeError(f"the FMI guard needs a C compiler, and {compiler!r} is not found")
+        raise RuntimeError(f"the {what} needs a C compiler, and {compiler!r} is not found")
     with tempfile.TemporaryDirectory(prefix="fmi_guard_") as tmp:
         work = Path(tmp)
-        for name in SOURCES:
-            shutil.copyfile(HERE / name, work / name)
-        (work / "guard_model.h").write_text(header, encoding="utf-8")
+        for name, source in sources.items():
+            shutil.copyfile(source, work / name)
+        (work / header[0]).write_text(header[1], encoding="utf-8")
         # Relative names and a fixed working directory keep the temporary folder's
         # random name out of the binary.
         include = sysconfig.get_paths()["include"]
-        command = [compiler, *CFLAGS, "-I.", f"-I{include}", "guard.c", "embedded_python.c",
-                   "unpack.c", "-o", "guard.so", "-Wl,-z,defs", "-Wl,--build-id=sha1", "-ldl",
-                   "-lpthread", "-lm"]
+        command = [compiler, *CFLAGS, "-I.", f"-I{include}",
+                   *(name for name in sources if name.endswith(".c")), "-o", "guard.so",
+                   "-Wl,-z,defs", "-Wl,--build-id=sha1", "-ldl", "-lpthread", "-lm"]
         if not python.standalone:
             # Linked by name although only reached through dlsym, so that the loader
             # finds the builder's libpython as this library's dependency.
@@ -257,9 +267,18 @@ def compile_guard(header: str, output: Path, python: PythonEnvironment,
         done = subprocess.run(command, cwd=work, capture_output=True, text=True,
                               env={**os.environ, "LC_ALL": "C"})
         if done.returncode != 0 or done.stderr.strip():
-            raise RuntimeError(f"compiling the FMI guard failed:\n{' '.join(command)}\n"
+            raise RuntimeError(f"compiling the {what} failed:\n{' '.join(command)}\n"
                                f"{done.stdout}{done.stderr}")
         shutil.copyfile(work / "guard.so", output)
+
+
+def compile_guard(header: str, output: Path, python: PythonEnvironment,
+                  compiler: str = "gcc") -> None:
+    """Compile ``guard.c`` with the generated header into the shared library ``output``
+    (see `compile_library`; ``header`` is the text of ``guard_model.h``, see
+    `generate_header`)."""
+    compile_library("FMI guard", {name: HERE / name for name in SOURCES},
+                    ("guard_model.h", header), output, python, compiler)
 
 
 def install(fmu_dir: Path, component: Component, guid: str, *,

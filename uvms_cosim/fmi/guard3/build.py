@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
-import sysconfig
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ..arrays import fmi3_variables
 from ..declarations import Component
-from ..guard.build import CFLAGS, PYTHON_VERSION, PythonEnvironment, c_string
+from ..guard.build import PythonEnvironment, c_string, compile_library, python_defines
 
 HERE = Path(__file__).parent
 EMBEDDED_PYTHON = ("embedded_python.c", "embedded_python.h", "unpack.c", "unpack.h")
@@ -53,12 +50,7 @@ def generate_header3(component: Component, model_identifier: str, token: str,
         f"#define GUARD_MODEL_IDENTIFIER {c_string(model_identifier)}",
         f"#define GUARD_TOKEN {c_string(token)}",
         f"#define GUARD_FORWARD_LIBRARY {c_string(model_identifier + FORWARD_SUFFIX3 + '.so')}",
-        f"#define GUARD_PYTHON_VERSION {c_string(PYTHON_VERSION)}",
-        f"#define GUARD_PYTHONHOME {c_string(python.home)}",
-        f"#define GUARD_PYTHONPATH {c_string(os.pathsep.join(python.path))}",
-        f"#define GUARD_LIBPYTHON_PATH {c_string(str(python.libpython))}",
-        f"#define GUARD_HOME_PATHS {', '.join(c_string(p) for p in python.home_paths)}",
-        f"#define GUARD_STDLIB_PROBE {c_string(python.stdlib_probe)}",
+        *python_defines(python),
         f"#define GUARD_N_VARIABLES {len(rows)}",
         f"#define GUARD_N_LOG_CATEGORIES {len(log_categories)}",
         "",
@@ -74,35 +66,14 @@ def generate_header3(component: Component, model_identifier: str, token: str,
 def compile_guard3(header: str, output: Path, python: PythonEnvironment,
                    compiler: str = "gcc") -> None:
     """Compile ``guard3.c`` with the generated header into the shared library ``output``,
-    linked to the builder's libpython through an rpath.
-
-    Raises
-    ------
-    RuntimeError
-        When the compiler is missing or fails (its output is in the message).
+    linked to the builder's libpython through an rpath (see
+    ``guard.build.compile_library``).
     """
-    if shutil.which(compiler) is None:
-        raise RuntimeError(f"the FMI 3.0 guard needs a C compiler, and {compiler!r} is "
-                           "not found")
-    with tempfile.TemporaryDirectory(prefix="fmi3_guard_") as tmp:
-        work = Path(tmp)
-        shutil.copyfile(HERE / "guard3.c", work / "guard3.c")
-        for name in EMBEDDED_PYTHON:
-            shutil.copyfile(HERE.parent / "guard" / name, work / name)
-        for name in FMI3_HEADERS:
-            shutil.copyfile(fmi3_header_dir() / name, work / name)
-        (work / "guard3_model.h").write_text(header, encoding="utf-8")
-        include = sysconfig.get_paths()["include"]
-        command = [compiler, *CFLAGS, "-I.", f"-I{include}", "guard3.c", "embedded_python.c",
-                   "unpack.c", "-o", "guard.so", "-Wl,-z,defs", "-Wl,--build-id=sha1", "-ldl",
-                   "-lpthread", "-lm", "-Wl,--no-as-needed", str(python.libpython),
-                   f"-Wl,-rpath,{python.libpython.parent}"]
-        done = subprocess.run(command, cwd=work, capture_output=True, text=True,
-                              env={**os.environ, "LC_ALL": "C"})
-        if done.returncode != 0 or done.stderr.strip():
-            raise RuntimeError(f"compiling the FMI 3.0 guard failed:\n{' '.join(command)}\n"
-                               f"{done.stdout}{done.stderr}")
-        shutil.copyfile(work / "guard.so", output)
+    sources = {"guard3.c": HERE / "guard3.c",
+               **{name: HERE.parent / "guard" / name for name in EMBEDDED_PYTHON},
+               **{name: fmi3_header_dir() / name for name in FMI3_HEADERS}}
+    compile_library("FMI 3.0 guard", sources, ("guard3_model.h", header), output, python,
+                    compiler)
 
 
 def install(fmu_dir: Path, component: Component) -> None:
