@@ -379,7 +379,17 @@ class ComponentLogic:
         self._set_core_state(self._core, core_state)
 
 
-class PlantLogic(ComponentLogic):
+class StatefulCoreLogic(ComponentLogic):
+    """A component whose core keeps a state of floats (``get_state``/``set_state``)."""
+
+    def _core_state(self, core: Any) -> list[float]:
+        return list(core.get_state())
+
+    def _set_core_state(self, core: Any, state: list[float]) -> None:
+        core.set_state(state)
+
+
+class PlantLogic(StatefulCoreLogic):
     """UvmsArm: outputs from the plant state at the current time.
 
     On the paper's fixed base no output depends on the inputs and the mount outputs
@@ -427,14 +437,8 @@ class PlantLogic(ComponentLogic):
         self._feedthrough = isinstance(plant, MovingBasePlant)
         plant.reset(self._start_time)
 
-    def _core_state(self, plant) -> list[float]:
-        return list(plant.get_state())
 
-    def _set_core_state(self, plant, state: list[float]) -> None:
-        plant.set_state(state)
-
-
-class VehicleLogic(ComponentLogic):
+class VehicleLogic(StatefulCoreLogic):
     """Vehicle: pose and velocity from the state; the acceleration from the state and
     the inputs at the same instant (thrust and the arm's mount interface)."""
 
@@ -462,14 +466,8 @@ class VehicleLogic(ComponentLogic):
     def _restart_core(self, vehicle) -> None:
         vehicle.reset(self._start_time)
 
-    def _core_state(self, vehicle) -> list[float]:
-        return list(vehicle.get_state())
 
-    def _set_core_state(self, vehicle, state: list[float]) -> None:
-        vehicle.set_state(state)
-
-
-class VehicleControllerLogic(ComponentLogic):
+class VehicleControllerLogic(StatefulCoreLogic):
     """VehicleController: the thrust of the last sample; each step samples the inputs."""
 
     component_name = "VehicleController"
@@ -491,12 +489,6 @@ class VehicleControllerLogic(ComponentLogic):
     def _restart_core(self, controller) -> None:
         controller.reset()
 
-    def _core_state(self, controller) -> list[float]:
-        return list(controller.get_state())
-
-    def _set_core_state(self, controller, state: list[float]) -> None:
-        controller.set_state(state)
-
 
 class TrajectoryLogic(ComponentLogic):
     """JointTrajectory: the reference evaluated at the current time."""
@@ -512,7 +504,7 @@ class TrajectoryLogic(ComponentLogic):
         pass  # stateless: the outputs follow the time
 
 
-class ControllerLogic(ComponentLogic):
+class ControllerLogic(StatefulCoreLogic):
     """A joint controller: u_e from the inputs at the same instant (direct feedthrough).
 
     Subclasses set ``SIGNALS``, the input vectors their :meth:`_compute_outputs`
@@ -536,12 +528,6 @@ class ControllerLogic(ComponentLogic):
 
     def _restart_core(self, controller) -> None:
         controller.reset()
-
-    def _core_state(self, controller) -> list[float]:
-        return list(controller.get_state())
-
-    def _set_core_state(self, controller, state: list[float]) -> None:
-        controller.set_state(state)
 
 
 class NNControllerLogic(ControllerLogic):
