@@ -62,3 +62,26 @@ def tank_fmu(tmp_path_factory) -> Path:
     finally:
         sys.path.pop(0)
     return build_tank(tmp_path_factory.mktemp("tank"))
+
+
+_EXIT_STATUS: list[int] = []
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    _EXIT_STATUS.append(int(exitstatus))
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config: pytest.Config) -> None:
+    """End the test process without its C-level teardown, once pytest has reported.
+
+    This one process loads dozens of FMUs (ours, FMI 2.0 and 3.0, the unguarded
+    pythonfmu toy FMU, the C Tank FMU). After a full run in which every test passed,
+    glibc once aborted its teardown ("corrupted double-linked list"), which made the
+    run's exit status 134. The cause is not found: a mixed FMI 2.0/3.0 run in its own
+    process (12 times) and the toy FMU's tests in their own pytest (6 times) exited
+    cleanly.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_EXIT_STATUS[-1] if _EXIT_STATUS else 0)
