@@ -82,7 +82,8 @@ def test_shipped_scenarios_resolve(name):
     plant = system.models["plant"]
     assert set(plant.enabled_by) == {
         *(v for v in plant.names("input") if v.startswith("base_")),
-        *(v for v in plant.names("output") if v.startswith(("mount_", "ee_world")))}
+        *(v for v in plant.names("output")
+          if v.startswith(("mount_", "ee_world", "external_impulse")))}
     # On the fixed base the mount's outputs carry nothing: no default record of them.
     assert not [v for i, v in system.record if i == "plant" and v in plant.enabled_by]
     assert system.unconnected == {}

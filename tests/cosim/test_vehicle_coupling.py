@@ -52,6 +52,9 @@ CONNECTIONS = [
     ("plant.q", "ctrl.q"), ("plant.dq", "ctrl.dq"), ("traj.q_d", "ctrl.q_d"),
     ("traj.dq_d", "ctrl.dq_d"), ("ctrl.u_e", "plant.u_e"),
     ("plant.mount_inertia", "vehicle.mount_inertia"), ("plant.mount_bias", "vehicle.mount_bias"),
+    ("plant.mount_locked_inertia", "vehicle.mount_locked_inertia"),
+    ("plant.mount_momentum", "vehicle.mount_momentum"),
+    ("plant.external_impulse", "vehicle.arm_external_impulse"),
     ("vehicle.position", "plant.base_position"), ("vehicle.quaternion", "plant.base_quaternion"),
     ("vehicle.nu", "plant.base_nu"), ("vehicle.nu_dot", "plant.base_nu_dot"),
 ]
@@ -194,27 +197,46 @@ def test_in_process_refuses_the_moving_base():
 SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 
 
+MOMENTUM_CONNECTIONS = (
+    '    ["plant.mount_locked_inertia", "vehicle.mount_locked_inertia"],\n'
+    '    ["plant.mount_momentum", "vehicle.mount_momentum"],\n'
+    '    ["plant.external_impulse", "vehicle.arm_external_impulse"],\n')
+
+
 @pytest.fixture(scope="module")
-def free_floating(fmus):
+def free_floating(fmus, tmp_path_factory):
+    """metrics.json of the free-floating scenario over 1 s: as shipped (with the momentum
+    exchange) at 1 ms, and without the arm's momentum interface at 1 and 0.5 ms."""
     folder = next(iter(fmus.values())).parent
+    shipped = SCENARIOS_DIR / "free-floating.toml"
+    text = shipped.read_text(encoding="utf-8")
+    assert text.count(MOMENTUM_CONNECTIONS) == 1
+    without = tmp_path_factory.mktemp("no-exchange") / "free-floating.toml"
+    without.write_text(text.replace(MOMENTUM_CONNECTIONS, ""), encoding="utf-8")
     runs = {}
-    for step in (1e-3, 5e-4):
-        prepared = prepare(SCENARIOS_DIR / "free-floating.toml", fmu_dir=folder, build=False,
-                           stop=1.0, step=step)
+    for key, source, step in (("exchange", shipped, 1e-3), ("interface", without, 1e-3),
+                              ("interface fine", without, 5e-4)):
+        prepared = prepare(source, fmu_dir=folder, build=False, stop=1.0, step=step)
         result = execute(prepared, progress=False)
-        runs[step] = (prepared, run_metrics(prepared, result, []))
+        runs[key] = run_metrics(prepared, result, [])
     return runs
 
 
-def test_free_floating_momentum_drift_falls_with_the_step(free_floating):
-    """The exchange keeps the momentum of vehicle and arm to its order: halving the
-    step must cut the drift at least fourfold (a sign, frame or missing-term error
-    would leave a drift that does not fall)."""
-    coarse = free_floating[1e-3][1]["momentum_drift"]
-    fine = free_floating[5e-4][1]["momentum_drift"]
+def test_free_floating_run_keeps_its_momentum(free_floating):
+    """With the arm's momentum interface connected the total momentum of vehicle and
+    arm holds to rounding (the target is 1e-8)."""
+    assert free_floating["exchange"]["momentum_drift"] <= 1e-12
+    assert free_floating["exchange"]["vehicle_max_offset"] > 1e-4  # the vehicle moved
+
+
+def test_without_the_momentum_interface_the_drift_falls_with_the_step(free_floating):
+    """The mount interface alone keeps the momentum to its order: halving the step
+    must cut the drift at least fourfold (a sign, frame or missing-term error would
+    leave a drift that does not fall)."""
+    coarse = free_floating["interface"]["momentum_drift"]
+    fine = free_floating["interface fine"]["momentum_drift"]
     assert 0.0 < fine <= coarse / 4.0
-    assert coarse < 1e-2
-    assert free_floating[1e-3][1]["vehicle_max_offset"] > 1e-4  # the vehicle moved
+    assert 1e-6 < coarse < 1e-2
 
 
 def test_a_run_in_water_has_no_momentum_drift(fmus):

@@ -167,8 +167,15 @@ def test_model_structure_states_the_direct_feedthrough(fmus, name):
     if name in ("JointTrajectory", "VehicleController"):
         assert not decl.direct_feedthrough
     if name == "Vehicle":
+        # nu through the momentum exchange, nu_dot through the load too; the pose is state.
+        momentum = {n for n in decl.names("input")
+                    if n.startswith(("mount_locked_inertia", "mount_momentum",
+                                     "arm_external_impulse"))}
+        assert len(momentum) == 33
         assert {o for o in decl.names("output") if declared[o].depends} == {
-            f"nu_dot[{k}]" for k in range(1, 7)}
+            *(f"nu[{k}]" for k in range(1, 7)), *(f"nu_dot[{k}]" for k in range(1, 7))}
+        assert all(set(declared[f"nu[{k}]"].depends) == momentum for k in range(1, 7))
+        assert all(set(declared[f"nu_dot[{k}]"].depends) == every for k in range(1, 7))
 
 
 def test_base_units_of_fmi_unit_strings():

@@ -14,7 +14,7 @@ import pytest
 
 from uvms_cosim.model.controllers import PDController
 from uvms_cosim.model.coupled import VehicleArmSystem
-from uvms_cosim.model.moving_base import Mount, MovingBaseArm
+from uvms_cosim.model.moving_base import BaseMotion, Mount, MovingBaseArm
 from uvms_cosim.model.moving_base_plant import MovingBasePlant
 from uvms_cosim.model.parameters import (
     VEHICLE_PRESETS,
@@ -25,7 +25,7 @@ from uvms_cosim.model.parameters import (
     PlantParameters,
     TrajectoryParameters,
 )
-from uvms_cosim.model.spatial import pack_symmetric, unpack_symmetric
+from uvms_cosim.model.spatial import force_cross, pack_symmetric, unpack_symmetric
 from uvms_cosim.model.trajectory import SinusoidalTrajectory
 from uvms_cosim.model.vehicle import VehicleModel, initial_state
 from uvms_cosim.model.vehicle_plant import VehiclePlant
@@ -69,7 +69,20 @@ def split(preset: str, h: float):
             VehiclePlant(vp, mount, max_step=h))
 
 
-def errors(preset: str, h: float, stop: float) -> tuple[float, float]:
+def exchange_step(arm: MovingBasePlant, vehicle: VehiclePlant, t: float, h: float,
+                  u_e, tau, exchange: bool) -> None:
+    """One Gauss-Seidel communication step, arm -> vehicle -> arm, as the master does
+    it; ``exchange`` connects the arm's momentum interface too."""
+    interface = arm.mount_interface(vehicle.quaternion, vehicle.nu)
+    momentum = arm.momentum_interface() if exchange else [0.0] * 33
+    x = vehicle.exchanged_state(momentum[:21], momentum[21:27], momentum[27:])
+    nu_dot = vehicle.acceleration(tau, interface[:21], interface[21:], state=x)
+    arm.step(t, h, u_e, x[3:7], x[7:13], nu_dot, x[0:3])
+    vehicle.step(t, h, tau, interface[:21], interface[21:], momentum[:21], momentum[21:27],
+                 momentum[27:])
+
+
+def errors(preset: str, h: float, stop: float, exchange: bool = False) -> tuple[float, float]:
     """Largest vehicle-position and joint-angle difference of the split (Gauss-Seidel
     exchange at steps of h, arm -> vehicle -> arm) against the coupled model at h/2,
     with the PD joint controller sampled at h in both."""
@@ -79,18 +92,12 @@ def errors(preset: str, h: float, stop: float) -> tuple[float, float]:
     trajectory = SinusoidalTrajectory(TrajectoryParameters())
     ctrl = PDController(gains)
     x = np.concatenate([initial_state(), plant.q0, plant.dq0, plant.i0])
-    quat, nu = vehicle.quaternion.copy(), vehicle.nu.copy()
     err_p = err_q = 0.0
     for k in range(round(stop / h)):
         t = k * h
         q_d, dq_d, ddq_d = trajectory.evaluate(t)
-        interface = arm.mount_interface(quat, nu)
-        nu_dot = vehicle.acceleration(np.zeros(6), interface[:21], interface[21:])
-        quat, nu = vehicle.quaternion.copy(), vehicle.nu.copy()
         u = ctrl.output(arm.x[0:3], arm.x[3:6], arm.x[6:9], q_d, dq_d, ddq_d)
-        arm.step(t, h, u, quat, nu, nu_dot)
-        vehicle.step(t, h, np.zeros(6), interface[:21], interface[21:])
-        quat, nu = vehicle.quaternion.copy(), vehicle.nu.copy()
+        exchange_step(arm, vehicle, t, h, u, np.zeros(6), exchange)
         u = np.array(ctrl.output(x[13:16], x[16:19], x[19:22], q_d, dq_d, ddq_d))
         hs = 0.5 * h
         for _ in range(2):
@@ -153,39 +160,124 @@ def test_vehicle_without_arm_steps_as_the_vehicle_model():
     np.testing.assert_array_equal(vehicle.x, x)
 
 
+@pytest.mark.parametrize("exchange", [False, True], ids=["interface", "momentum exchange"])
 @pytest.mark.parametrize("preset", sorted(CASES))
-def test_split_matches_the_coupled_model_to_second_order(preset):
+def test_split_matches_the_coupled_model_to_second_order(preset, exchange):
     """Over 0.4 s the split follows the coupled model closely, and halving the step
     divides the difference by about four: the exchange is second order (a held,
-    first-order exchange would only halve it)."""
-    p1, q1 = errors(preset, 2e-3, 0.4)
-    p2, q2 = errors(preset, 1e-3, 0.4)
+    first-order exchange would only halve it). The momentum exchange, in water with
+    a current, keeps it so."""
+    p1, q1 = errors(preset, 2e-3, 0.4, exchange)
+    p2, q2 = errors(preset, 1e-3, 0.4, exchange)
     assert p1 > 0.0 and q1 > 0.0
     assert p2 < 1e-6 and q2 < 1e-5
     assert p1 / p2 > 3.0 and q1 / q2 > 3.0
 
 
-def test_states_round_trip_and_restore_the_future():
+@pytest.mark.parametrize("exchange", [False, True], ids=["interface", "momentum exchange"])
+def test_states_round_trip_and_restore_the_future(exchange):
     arm, vehicle = split("bluerov2-heavy", 1e-3)
-    interface = arm.mount_interface(vehicle.quaternion, vehicle.nu)
     for k in range(3):
-        nu_dot = vehicle.acceleration(np.ones(6), interface[:21], interface[21:])
-        arm.step(k * 1e-3, 1e-3, [1.0, 2.0, 3.0], vehicle.quaternion, vehicle.nu, nu_dot)
-        vehicle.step(k * 1e-3, 1e-3, np.ones(6), interface[:21], interface[21:])
-        interface = arm.mount_interface(vehicle.quaternion, vehicle.nu)
+        exchange_step(arm, vehicle, k * 1e-3, 1e-3, [1.0, 2.0, 3.0], np.ones(6), exchange)
     saved_arm, saved_vehicle = arm.get_state(), vehicle.get_state()
 
     def advance():
-        nu_dot = vehicle.acceleration(np.ones(6), interface[:21], interface[21:])
-        arm.step(3e-3, 1e-3, [1.0, 2.0, 3.0], vehicle.quaternion, vehicle.nu, nu_dot)
-        vehicle.step(3e-3, 1e-3, np.ones(6), interface[:21], interface[21:])
+        exchange_step(arm, vehicle, 3e-3, 1e-3, [1.0, 2.0, 3.0], np.ones(6), exchange)
         return [*arm.get_state(), *vehicle.get_state()]
 
     first = advance()
     arm.set_state(saved_arm)
     vehicle.set_state(saved_vehicle)
     assert advance() == first
-    with pytest.raises(ValueError, match="must have 29 values, got 3"):
+    with pytest.raises(ValueError, match="must have 35 values, got 3"):
         arm.set_state([0.0] * 3)
-    with pytest.raises(ValueError, match="must have 43 values, got 3"):
+    with pytest.raises(ValueError, match="must have 56 values, got 3"):
         vehicle.set_state([0.0] * 3)
+
+
+# ---------------------------------------------------------------------- momentum exchange
+def test_external_wrench_is_what_water_and_weight_add_to_the_base_wrench():
+    """F0 of the full arm = F0 of its rigid links alone (no water, no weight) minus the
+    external wrench: checked on random states against the inverse dynamics."""
+    rng = np.random.default_rng(11)
+    wet, rigid = MovingBaseArm(ArmParameters()), MovingBaseArm(ArmParameters(hydrodynamics=False))
+    for _ in range(5):
+        q, dq, ddq, a0 = (rng.normal(size=n) for n in (3, 3, 3, 6))
+        base = BaseMotion(twist=rng.normal(size=6), gravity=5.0 * rng.normal(size=3),
+                          current=0.3 * rng.normal(size=3))
+        bare = BaseMotion(twist=base.twist, gravity=np.zeros(3), current=np.zeros(3))
+        _, f_wet = wet.inverse_dynamics(q, dq, ddq, base, a0)
+        _, f_rigid = rigid.inverse_dynamics(q, dq, ddq, bare, a0)
+        got = np.array(wet.external_wrench(q, dq, ddq, base, a0))
+        np.testing.assert_allclose(got, f_rigid - f_wet, rtol=0, atol=1e-12 * np.abs(f_wet).max())
+        assert np.abs(got).max() > 1.0
+        assert rigid.external_wrench(q, dq, ddq, bare, a0) == (0.0,) * 6
+
+
+def test_locked_inertia_and_relative_momentum_are_the_links_momentum():
+    rng = np.random.default_rng(12)
+    arm = MovingBaseArm(ArmParameters())
+    q, dq, twist0 = rng.normal(size=3), rng.normal(size=3), rng.normal(size=6)
+    expected = np.zeros(6)
+    for rot, origin, hk in arm.link_momenta(q, dq, twist0):
+        lin = rot @ hk[:3]
+        expected += np.concatenate([lin, rot @ hk[3:] + np.cross(origin, lin)])
+    locked, relative = arm.rigid_momentum_map(q, dq)
+    np.testing.assert_allclose(locked @ twist0 + relative, expected, rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(locked, locked.T)
+
+
+def test_vehicle_external_wrench_closes_its_rigid_momentum_balance():
+    """M_RB nu_dot + C_RB(nu) nu = external wrench + the arm's wrench, with water, a
+    current, thrust and an arm's load; exactly zero dry, without thrust."""
+    rng = np.random.default_rng(13)
+    vp = VEHICLE_PRESETS["rexrov"]
+    model = VehicleModel(type(vp)(**{**vp.__dict__, "current": CURRENT}))
+    x = initial_state(rng.normal(size=3), rng.normal(size=4), 0.3 * rng.normal(size=6))
+    tau = 100.0 * rng.normal(size=6)
+    a = rng.normal(size=(6, 6))
+    load, bias = a @ a.T, 50.0 * rng.normal(size=6)
+    nu_dot = model.acceleration(x, tau, load, bias)
+    nu = x[7:13]
+    lhs = model.rigid_mass @ nu_dot + force_cross(nu, model.rigid_mass @ nu)
+    rhs = model.external_wrench(x, tau, nu_dot) - (load @ nu_dot + bias)
+    np.testing.assert_allclose(lhs, rhs, rtol=1e-10, atol=1e-9)
+    dry = VehicleModel(type(vp)(gravity=0.0, volume=0.0, added_mass=(0.0,) * 6,
+                                linear_damping=(0.0,) * 6, quadratic_damping=(0.0,) * 6))
+    assert np.all(dry.external_wrench(x, np.zeros(6), nu_dot) == 0.0)
+
+
+def free_fall(exchange: bool, stop: float = 0.5, h: float = 1e-3) -> float:
+    """Largest relative change of the total (linear or angular) momentum of vehicle
+    and arm over a dry, weightless free fall with the PD arm tracking its reference."""
+    mount = MountParameters(position=(0.8, 0.0, 0.8))
+    vp = type(VEHICLE_PRESETS["rexrov"])(gravity=0.0, volume=0.0, added_mass=(0.0,) * 6,
+                                         linear_damping=(0.0,) * 6,
+                                         quadratic_damping=(0.0,) * 6)
+    plant = PlantParameters(arm=ArmParameters(hydrodynamics=False, gravity=0.0))
+    arm, vehicle = MovingBasePlant(plant, mount), VehiclePlant(vp, mount)
+    system = VehicleArmSystem(VehicleModel(vp), MovingBaseArm(plant.arm), Mount(mount))
+    trajectory, ctrl = SinusoidalTrajectory(), PDController()
+    momenta = []
+    for k in range(round(stop / h) + 1):
+        momentum = arm.momentum_interface() if exchange else [0.0] * 33
+        xv = vehicle.exchanged_state(momentum[:21], momentum[21:27], momentum[27:])
+        momenta.append(np.concatenate(system.momentum(np.concatenate([xv, arm.x[0:6]]))))
+        q_d, dq_d, ddq_d = trajectory.evaluate(k * h)
+        u = ctrl.output(arm.x[0:3], arm.x[3:6], arm.x[6:9], q_d, dq_d, ddq_d)
+        exchange_step(arm, vehicle, k * h, h, u, np.zeros(6), exchange)
+    momenta = np.array(momenta)
+    worst = 0.0
+    for j in (0, 3):
+        total, of_arm = momenta[:, j:j + 3], momenta[:, 6 + j:9 + j]
+        change = np.linalg.norm(total - total[0], axis=1).max()
+        worst = max(worst, change / np.linalg.norm(of_arm, axis=1).max())
+    return float(worst)
+
+
+def test_momentum_exchange_conserves_the_total_momentum_of_a_free_fall():
+    """With the momentum interface connected, the exchange moves momentum between arm
+    and vehicle without making any: the total holds to rounding. Without it, the
+    second-order exchange lets it drift (which is what the test must tell apart)."""
+    assert free_fall(exchange=True) < 1e-13
+    assert free_fall(exchange=False) > 1e-4

@@ -203,6 +203,16 @@ def _uvms_arm() -> Component:
         *_series("ee_world", "output", ("m",) * 3, _XYZ,
                  "End-effector position in the world (frame 0 on a fixed base)",
                  depends=base_pose, enabled_by=moving),
+        *_series("mount_locked_inertia", "output", _SYMMETRIC_UNITS, _SYMMETRIC,
+                 "Rigid inertia of the arm locked at q, at frame 0, upper triangle "
+                 "(moving base; 0 on a fixed base)", enabled_by=moving),
+        *_series("mount_momentum", "output", _units6("N.s", "N.m.s"), _AXES6,
+                 "Rigid momentum of the arm at frame 0 with frame 0 still "
+                 "(moving base; 0 on a fixed base)", enabled_by=moving),
+        *_series("external_impulse", "output", _units6("N.s", "N.m.s"), _AXES6,
+                 "Impulse of the water and the weight on the arm over the last step, "
+                 "world axes about the world origin (moving base; 0 on a fixed base)",
+                 enabled_by=moving),
         *_arm_motor_parameters("", plant.arm, plant.motor, "Plant"),
         *_real("w_min", "parameter", "N.m", "Lower bound of the interaction torque", d.w_min),
         *_real("w_max", "parameter", "N.m", "Upper bound of the interaction torque", d.w_max),
@@ -258,6 +268,8 @@ def _vehicle() -> Component:
     v = VehicleParameters()
     mount = MountParameters()
     load = (*_names("tau", 6), *_names("mount_inertia", 21), *_names("mount_bias", 6))
+    arm_momentum = (*_names("mount_locked_inertia", 21), *_names("mount_momentum", 6),
+                    *_names("arm_external_impulse", 6))
     variables = [
         *_series("tau", "input", _units6("N", "N.m"), _AXES6,
                  "Thrust wrench about the body origin, body axes", (0.0,) * 6),
@@ -266,11 +278,22 @@ def _vehicle() -> Component:
                  (0.0,) * 21),
         *_series("mount_bias", "input", _units6("N", "N.m"), _AXES6,
                  "Bias wrench b of the arm at the mount (frame 0)", (0.0,) * 6),
+        *_series("mount_locked_inertia", "input", _SYMMETRIC_UNITS, _SYMMETRIC,
+                 "Locked rigid inertia of the arm at the mount (frame 0), upper triangle; "
+                 "all 0: no momentum exchange", (0.0,) * 21),
+        *_series("mount_momentum", "input", _units6("N.s", "N.m.s"), _AXES6,
+                 "Rigid momentum of the arm at the mount (frame 0) with the mount still",
+                 (0.0,) * 6),
+        *_series("arm_external_impulse", "input", _units6("N.s", "N.m.s"), _AXES6,
+                 "Impulse of the water and the weight on the arm over the last step, "
+                 "world axes about the world origin", (0.0,) * 6),
         *_series("position", "output", ("m",) * 3, _XYZ, "Position of the body origin, world"),
         *_series("quaternion", "output", ("",) * 4, _QUAT, "Attitude quaternion, body to world"),
-        *_series("nu", "output", _units6("m/s", "rad/s"), _AXES6, "Body velocity nu"),
+        *_series("nu", "output", _units6("m/s", "rad/s"), _AXES6,
+                 "Body velocity nu (with the momentum exchange: the velocity at which "
+                 "vehicle and arm carry their total momentum)", depends=arm_momentum),
         *_series("nu_dot", "output", _units6("m/s2", "rad/s2"), _AXES6,
-                 "Body acceleration d nu/dt", depends=load),
+                 "Body acceleration d nu/dt", depends=(*load, *arm_momentum)),
         *_real("mass", "parameter", "kg", "Vehicle mass", v.mass),
         *_series("inertia", "parameter", ("kg.m2",) * 3, ("Ixx", "Iyy", "Izz"),
                  "Principal moment of inertia about the centre of gravity", v.inertia),

@@ -84,6 +84,13 @@ def input_table(name: str) -> tuple[list[str], np.ndarray]:
             columns[f"mount_inertia[{k + 1}]"] = value * (1.0 + 0.2 * np.sin(3.0 * t))
         for j, amp in enumerate((20.0, 10.0, -39.0, 5.0, -8.0, 3.0)):
             columns[f"mount_bias[{j + 1}]"] = amp * np.cos(4.0 * t + j)
+        # The momentum interface of the same arm: its rigid body locked, its joints
+        # carrying some momentum, and the water pushing it a little.
+        for k, value in enumerate(packed):
+            columns[f"mount_locked_inertia[{k + 1}]"] = np.full(t.shape, 1.5 * value)
+        for j, amp in enumerate((2.0, -1.0, 0.5, 0.3, 0.4, -0.2)):
+            columns[f"mount_momentum[{j + 1}]"] = amp * np.sin(2.0 * t + j)
+            columns[f"arm_external_impulse[{j + 1}]"] = 1e-3 * amp * np.cos(3.0 * t + j)
     elif name == "VehicleController":
         # A vehicle drifting off its station and rolling, pitching and yawing.
         for j, amp in enumerate((0.3, -0.2, 0.5)):
@@ -112,10 +119,13 @@ def input_table(name: str) -> tuple[list[str], np.ndarray]:
     return names, rows
 
 
-def _load(u: dict[str, float]) -> tuple[list[float], list[float], list[float]]:
-    """(tau, mount_inertia, mount_bias) of the Vehicle's inputs."""
+def _load(u: dict[str, float]) -> tuple[list[float], ...]:
+    """(tau, mount_inertia, mount_bias, mount_locked_inertia, mount_momentum,
+    arm_external_impulse) of the Vehicle's inputs."""
     return tuple([u[f"{s}[{k}]"] for k in range(1, n + 1)]
-                 for s, n in (("tau", 6), ("mount_inertia", 21), ("mount_bias", 6)))
+                 for s, n in (("tau", 6), ("mount_inertia", 21), ("mount_bias", 6),
+                              ("mount_locked_inertia", 21), ("mount_momentum", 6),
+                              ("arm_external_impulse", 6)))
 
 
 def inputs_at(rows: np.ndarray, t: float) -> list[float]:
@@ -138,10 +148,12 @@ def reference_result(name: str) -> tuple[list[str], np.ndarray]:
         if name == "UvmsArm":
             ee = core.end_effector()
             # Fixed base: no mount interface, and frame 0 is the world.
-            return [*core.x, *ee, *core.external_torque(), *[0.0] * 33, *ee]
+            return [*core.x, *ee, *core.external_torque(), *[0.0] * 33, *ee, *[0.0] * 33]
         if name == "Vehicle":
-            acc = core.acceleration(*_load(u))
-            return [*(float(v) for v in core.x), *(float(v) for v in acc)]
+            tau, inertia, bias, *arm_momentum = _load(u)
+            x = core.exchanged_state(*arm_momentum)
+            acc = core.acceleration(tau, inertia, bias, state=x)
+            return [*(float(v) for v in x), *(float(v) for v in acc)]
         if name == "VehicleController":
             return core.output()
         if name == "JointTrajectory":

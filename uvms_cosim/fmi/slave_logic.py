@@ -402,8 +402,12 @@ class PlantLogic(StatefulCoreLogic):
     OUTPUTS = (*(f"{s}[{k}]" for s in ("q", "dq", "i", "ee", "w") for k in (1, 2, 3)),
                *(f"mount_inertia[{k}]" for k in range(1, 22)),
                *(f"{s}[{k}]" for s in ("mount_bias", "mount_wrench") for k in range(1, 7)),
-               *(f"ee_world[{k}]" for k in (1, 2, 3)))
+               *(f"ee_world[{k}]" for k in (1, 2, 3)),
+               *(f"mount_locked_inertia[{k}]" for k in range(1, 22)),
+               *(f"{s}[{k}]" for s in ("mount_momentum", "external_impulse")
+                 for k in range(1, 7)))
     _FIXED_MOUNT = (0.0,) * 33
+    _FIXED_MOMENTUM = (0.0,) * 33
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -420,15 +424,17 @@ class PlantLogic(StatefulCoreLogic):
             return [*plant.x, *plant.end_effector(), 0.0, 0.0, 0.0,
                     *plant.mount_interface(quat, nu),
                     *plant.interaction_wrench(quat, nu, nu_dot),
-                    *plant.end_effector_world(position, quat)]
+                    *plant.end_effector_world(position, quat),
+                    *plant.momentum_interface()]
         ee = plant.end_effector()
-        return [*plant.x, *ee, *plant.external_torque(), *self._FIXED_MOUNT, *ee]
+        return [*plant.x, *ee, *plant.external_torque(), *self._FIXED_MOUNT, *ee,
+                *self._FIXED_MOMENTUM]
 
     def _advance(self, plant, t: float, h: float) -> None:
         if isinstance(plant, MovingBasePlant):
             values = self._values
-            _, quat, nu, nu_dot = (values[s] for s in self._base_slices)
-            plant.step(t, h, values[self._u_slice], quat, nu, nu_dot)
+            position, quat, nu, nu_dot = (values[s] for s in self._base_slices)
+            plant.step(t, h, values[self._u_slice], quat, nu, nu_dot, position)
         else:
             plant.step(t, h, self._values[self._u_slice])
 
@@ -451,13 +457,16 @@ class VehicleLogic(StatefulCoreLogic):
         super().__init__(**kwargs)
         self._load_slices = tuple(
             _block(self.index, [f"{name}[{k}]" for k in range(1, n + 1)], name)
-            for name, n in (("tau", 6), ("mount_inertia", 21), ("mount_bias", 6)))
+            for name, n in (("tau", 6), ("mount_inertia", 21), ("mount_bias", 6),
+                            ("mount_locked_inertia", 21), ("mount_momentum", 6),
+                            ("arm_external_impulse", 6)))
 
     def _compute_outputs(self, vehicle) -> list[float]:
         values = self._values
-        tau, inertia, bias = (values[s] for s in self._load_slices)
-        return [*(float(v) for v in vehicle.x),
-                *(float(v) for v in vehicle.acceleration(tau, inertia, bias))]
+        tau, inertia, bias, *arm_momentum = (values[s] for s in self._load_slices)
+        x = vehicle.exchanged_state(*arm_momentum)
+        return [*(float(v) for v in x),
+                *(float(v) for v in vehicle.acceleration(tau, inertia, bias, state=x))]
 
     def _advance(self, vehicle, t: float, h: float) -> None:
         values = self._values

@@ -313,15 +313,7 @@ class MovingBaseArm:
         The sum over the links of J_k^T I_k J_k, with J_k the map from (A0, ddq) to
         link k's acceleration in its own axes (the velocity terms aside).
         """
-        out = np.zeros((9, 9))
-        jac = np.zeros((6, 9))
-        jac[:, :6] = np.eye(6)
-        for k in range(3):
-            r_fix, t_fix = self._placements[k]
-            jac = motion_transform(r_fix @ _rz(float(q[k])), t_fix) @ jac
-            jac[5, 6 + k] = 1.0  # joint k turns about its own z
-            out += jac.T @ self._total[k] @ jac
-        return 0.5 * (out + out.T)
+        return self._composite_inertia(q, self._total)
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         """The joint-space inertia H(q) on a fixed base, rigid plus added mass, (3, 3)."""
@@ -513,6 +505,94 @@ class MovingBaseArm:
                         float(per_length), float(li), float(self._wet[k]), float(self._kd[k]),
                         self._nodes[k]))
         return out
+
+
+    # ------------------------------------------------------------------ momentum exchange
+    def rigid_momentum_map(self, q: FloatArray, dq: FloatArray
+                           ) -> tuple[FloatArray, FloatArray]:
+        """(A (6, 6), c (6,)): the arm's rigid momentum at frame 0 (frame-0 axes) is
+        A V0 + c, with A the rigid inertia of the arm locked at q and c its momentum
+        when frame 0 is still. Added mass is not part of it (the momentum exchange
+        counts rigid momentum only)."""
+        full = self._composite_inertia(q, self._rigid)
+        return full[:6, :6], full[:6, 6:] @ np.asarray(dq, dtype=float)
+
+    def _composite_inertia(self, q: FloatArray, inertias) -> FloatArray:
+        out = np.zeros((9, 9))
+        jac = np.zeros((6, 9))
+        jac[:, :6] = np.eye(6)
+        for k in range(3):
+            r_fix, t_fix = self._placements[k]
+            jac = motion_transform(r_fix @ _rz(float(q[k])), t_fix) @ jac
+            jac[5, 6 + k] = 1.0  # joint k turns about its own z
+            out += jac.T @ inertias[k] @ jac
+        return 0.5 * (out + out.T)
+
+    def has_external_forces(self, base: BaseMotion) -> bool:
+        """Whether water or weight act on the arm for this base motion."""
+        return bool(self.params.hydrodynamics) or any(float(g) != 0.0 for g in base.gravity)
+
+    def external_wrench(self, q, dq, ddq, base: BaseMotion, base_acceleration) -> tuple:
+        """The wrench of the water and of the weight on the whole arm, about frame 0's
+        origin in its axes (6 floats): everything that changes the links' rigid
+        momentum besides the base's wrench F0. With the links' rigid momenta P,
+        dP/dt = F0 + this.
+
+        Per link, the wet weight minus the added-mass and drag wrenches of
+        :meth:`inverse_dynamics` at the given joint and base accelerations. Written
+        on floats like :meth:`bias`, which it follows link by link.
+        """
+        if not self.has_external_forces(base):
+            return _ZERO6
+        if self._fast is None:
+            self._fast = self._fast_constants()
+        v = tuple(float(c) for c in base.twist[:3])
+        w = tuple(float(c) for c in base.twist[3:])
+        av = tuple(float(c) for c in base_acceleration[:3])
+        aw = tuple(float(c) for c in base_acceleration[3:])
+        c0 = tuple(float(c) for c in base.current)
+        g0 = tuple(float(c) for c in base.gravity)
+        rot0 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        origin0 = (0.0, 0.0, 0.0)
+        total_lin, total_ang = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        for k, (rf, t, ax, _, com, _, pl, ln, wet, kd, nodes) in enumerate(self._fast):
+            cq, sq = math.cos(float(q[k])), math.sin(float(q[k]))
+            rot = tuple((cq * r[0] + sq * r[1], -sq * r[0] + cq * r[1], r[2]) for r in rf)
+            wq, aq = float(dq[k]), float(ddq[k])
+            v = _tmul(rot, _sub(v, _cross(t, w)))
+            w = _tmul(rot, w)
+            av = _tmul(rot, _sub(av, _cross(t, aw)))
+            aw = _tmul(rot, aw)
+            w = (w[0], w[1], w[2] + wq)
+            av = (av[0] + v[1] * wq, av[1] - v[0] * wq, av[2])
+            aw = (aw[0] + w[1] * wq, aw[1] - w[0] * wq, aw[2] + aq)
+            origin0 = _add(origin0, _mul(rot0, t))
+            rot0 = _matmul(rot0, rot)
+            f_lin, f_ang = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+            current = _tmul(rot0, c0)
+            vr = _sub(v, current)
+            if pl != 0.0:
+                avr = _add(av, _cross(w, current))
+                a_lin, a_ang = _slender_times(pl, ln, ax, avr, aw)
+                h_lin, h_ang = _slender_times(pl, ln, ax, vr, w)
+                f_lin = _sub(f_lin, _add(a_lin, _cross(w, h_lin)))
+                f_ang = _sub(f_ang, _add(a_ang, _add(_cross(vr, h_lin), _cross(w, h_ang))))
+            if kd != 0.0:
+                a = tuple(0.0 if j == ax else vr[j] for j in range(3))
+                e = _UNIT[ax]
+                b = _cross(w, e)
+                j0, j1, j2 = speed_moments_floats(a, b, ln, nodes)
+                f_lin = _sub(f_lin, tuple(kd * (a[j] * j0 + b[j] * j1) for j in range(3)))
+                f_ang = _sub(f_ang, _cross(e, tuple(kd * (a[j] * j1 + b[j] * j2)
+                                                    for j in range(3))))
+            if wet != 0.0:
+                weight = tuple(wet * c for c in _tmul(rot0, g0))
+                f_lin = _add(f_lin, weight)
+                f_ang = _add(f_ang, _cross(com, weight))
+            lin = _mul(rot0, f_lin)
+            total_lin = _add(total_lin, lin)
+            total_ang = _add(total_ang, _add(_cross(origin0, lin), _mul(rot0, f_ang)))
+        return (*total_lin, *total_ang)
 
 
 def speed_moments_floats(a: tuple, b: tuple, length: float, nodes) -> tuple:

@@ -18,6 +18,11 @@ that it does not depend on the inputs at the same instant: the master can hand i
 to the vehicle before it reads the vehicle. Before the first step the copy is the
 inputs' values.
 
+For the momentum exchange the plant also gives the vehicle its momentum interface:
+its locked rigid inertia and relative momentum at frame 0 (from its state), and the
+impulse of the water and its weight on it over the last step, in the world, added
+up with the step's own RK4 weights (``docs/model.md``, "Momentum exchange").
+
 The random joint-1 torque and the end-effector pulse of the fixed base are not part
 of this mode: the vehicle's motion takes the place of the torque.
 """
@@ -34,7 +39,13 @@ from .divergence import DivergenceError
 from .moving_base import Mount, MountDynamics, MovingBaseArm
 from .parameters import MountParameters, PlantParameters
 from .plant import STATE_NAMES
-from .spatial import FloatArray, pack_symmetric, quaternion_rate, quaternion_to_rotation
+from .spatial import (
+    FloatArray,
+    cross,
+    pack_symmetric,
+    quaternion_rate,
+    quaternion_to_rotation,
+)
 
 
 class MovingBasePlant:
@@ -68,6 +79,7 @@ class MovingBasePlant:
         self._cache: tuple | None = None
         self._previous: tuple[float, FloatArray] | None = None
         self._ee: tuple[list[float], FloatArray] | None = None
+        self._impulse = np.zeros(6)
         self.reset()
 
     def reset(self, time: float = 0.0) -> None:
@@ -78,6 +90,7 @@ class MovingBasePlant:
         self.base = None
         self._cache = None
         self._previous = None
+        self._impulse = np.zeros(6)
 
     # ------------------------------------------------------------------ dynamics
     def joint_torques(self, x: Sequence[float]) -> FloatArray:
@@ -107,10 +120,12 @@ class MovingBasePlant:
         return np.concatenate([x[3:6], ddq, di, quaternion_rate(base[:4], base[7:]), nu_dot])
 
     def step(self, t: float, h: float, u_e: Sequence[float], quaternion: Sequence[float],
-             nu: Sequence[float], nu_dot: Sequence[float]) -> None:
+             nu: Sequence[float], nu_dot: Sequence[float],
+             position: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         """Advance from t to t + h (s): voltages u_e (V) held, the vehicle's attitude and
         twist starting from the given values, its nu_dot extrapolated linearly from
-        the last two communication points (held over the first step).
+        the last two communication points (held over the first step). ``position``
+        (the vehicle's, m) places the external impulse in the world.
 
         Raises
         ------
@@ -128,13 +143,25 @@ class MovingBasePlant:
         n = max(1, math.ceil(h / self.params.max_step - 1e-9))
         hs = h / n
         f = self.derivative
+        # The external impulse needs the base's position too: integrated alongside,
+        # with the same stages, only while water or weight act on the arm.
+        p = np.asarray(position, dtype=float) if self._has_external_forces() else None
+        impulse = np.zeros(6)
         try:
             for j in range(n):
                 s = j * hs
-                k1 = f(z, u, acc + slope * s)
-                k2 = f(z + 0.5 * hs * k1, u, acc + slope * (s + 0.5 * hs))
-                k3 = f(z + 0.5 * hs * k2, u, acc + slope * (s + 0.5 * hs))
-                k4 = f(z + hs * k3, u, acc + slope * (s + hs))
+                a1, a2, a4 = acc + slope * s, acc + slope * (s + 0.5 * hs), acc + slope * (s + hs)
+                z2 = z + 0.5 * hs * (k1 := f(z, u, a1))
+                z3 = z + 0.5 * hs * (k2 := f(z2, u, a2))
+                z4 = z + hs * (k3 := f(z3, u, a2))
+                k4 = f(z4, u, a4)
+                if p is not None:
+                    e1, v1 = self._external(z, k1, a1, p)
+                    e2, v2 = self._external(z2, k2, a2, p + 0.5 * hs * v1)
+                    e3, v3 = self._external(z3, k3, a2, p + 0.5 * hs * v2)
+                    e4, v4 = self._external(z4, k4, a4, p + hs * v3)
+                    impulse += (hs / 6.0) * (e1 + 2.0 * (e2 + e3) + e4)
+                    p = p + (hs / 6.0) * (v1 + 2.0 * (v2 + v3) + v4)
                 z = z + (hs / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
                 z[9:13] /= np.linalg.norm(z[9:13])
         except (ValueError, OverflowError, np.linalg.LinAlgError) as exc:
@@ -150,6 +177,34 @@ class MovingBasePlant:
         self.time = t + h
         self._cache = None
         self._previous = (float(t), acc)
+        self._impulse = impulse
+
+    # ------------------------------------------------------------------ momentum exchange
+    def _has_external_forces(self) -> bool:
+        return bool(self.params.arm.hydrodynamics) or self.arm.params.gravity != 0.0
+
+    def _external(self, z: FloatArray, k: FloatArray, nu_dot: FloatArray, position: FloatArray
+                  ) -> tuple[FloatArray, FloatArray]:
+        """At an RK4 stage: (the water's and the weight's wrench on the arm in the world
+        about its origin (6,), the base position's rate (3,))."""
+        quat, nu = z[9:13], z[13:19]
+        motion = self.mount.base_motion(quat, nu, self.arm.params.gravity, self.current)
+        f0 = self.arm.external_wrench(z[0:3], z[3:6], k[3:6], motion,
+                                      self.mount.transform @ nu_dot)
+        rot_v = quaternion_to_rotation(quat)
+        rot0 = rot_v @ self.mount.rotation
+        lin = rot0 @ np.array(f0[:3])
+        ang = rot0 @ np.array(f0[3:]) + cross(position + rot_v @ self.mount.position, lin)
+        return np.concatenate([lin, ang]), rot_v @ nu[:3]
+
+    def momentum_interface(self) -> list[float]:
+        """The 21 packed values of the locked rigid inertia at frame 0, the 6 of the
+        relative momentum there (both from the state) and the 6 of the external
+        impulse over the last step (world, about its origin), 33 floats."""
+        q, dq = self.x[0:3], self.x[3:6]
+        locked, relative = self.arm.rigid_momentum_map(q, dq)
+        return [*pack_symmetric(locked), *(float(v) for v in relative),
+                *(float(v) for v in self._impulse)]
 
     # ------------------------------------------------------------------ outputs
     def _base_now(self, quaternion: Sequence[float], nu: Sequence[float]) -> FloatArray:
@@ -199,23 +254,25 @@ class MovingBasePlant:
 
     # ------------------------------------------------------------------ state
     def get_state(self) -> tuple[float, ...]:
-        """(time, *x, has_base, *base, has_previous, t_previous, *previous nu_dot):
-        everything that determines the plant's future, 29 floats."""
+        """(time, *x, has_base, *base, has_previous, t_previous, *previous nu_dot,
+        *external impulse): everything that determines the plant's future, 35 floats."""
         base = self.base if self.base is not None else np.zeros(10)
         prev = self._previous
         tail = (0.0, 0.0, *[0.0] * 6) if prev is None else (1.0, prev[0], *prev[1])
         return (self.time, *self.x, 0.0 if self.base is None else 1.0,
-                *(float(v) for v in base), *(float(v) for v in tail))
+                *(float(v) for v in base), *(float(v) for v in tail),
+                *(float(v) for v in self._impulse))
 
     def set_state(self, state: Sequence[float]) -> None:
         """Restore a state from :meth:`get_state`."""
-        if len(state) != 29:
-            raise ValueError(f"moving-base plant state must have 29 values, got {len(state)}")
+        if len(state) != 35:
+            raise ValueError(f"moving-base plant state must have 35 values, got {len(state)}")
         self.time = float(state[0])
         self.x = [float(v) for v in state[1:10]]
         self.base = np.array(state[11:21], dtype=float) if state[10] else None
         self._previous = ((float(state[22]), np.array(state[23:29], dtype=float))
                           if state[21] else None)
+        self._impulse = np.array(state[29:35], dtype=float)
         self._cache = None
 
 

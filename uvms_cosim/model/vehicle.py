@@ -108,6 +108,27 @@ class VehicleModel:
             rhs = rhs - extra_bias
         return np.linalg.solve(mass, rhs)
 
+    def has_external_forces(self, tau: FloatArray) -> bool:
+        """Whether anything but the arm acts on the vehicle: thrust, water or weight."""
+        p = self.params
+        return (any(float(v) != 0.0 for v in tau) or p.gravity != 0.0
+                or any(p.added_mass) or any(p.linear_damping) or any(p.quadratic_damping))
+
+    def external_wrench(self, x: FloatArray, tau: FloatArray, nu_dot: FloatArray) -> FloatArray:
+        """Everything that changes the vehicle's rigid momentum besides the arm: the
+        thrust, the water (added mass at this nu_dot, damping) and the restoring
+        wrench, about the body origin in body axes, (6,). Zero, exactly, in a dry run
+        without thrust: M_RB nu_dot + C_RB(nu) nu = this + the arm's wrench."""
+        x = np.asarray(x, dtype=float)
+        quat, nu = x[3:7], x[7:13]
+        c_b = self.current_body(quat)
+        nu_r = nu.copy()
+        nu_r[:3] -= c_b
+        nu_c_dot = np.concatenate([-cross(nu[3:], c_b), np.zeros(3)])
+        return (np.asarray(tau, dtype=float) - force_cross(nu_r, self.added_mass @ nu_r)
+                - self.damping(nu_r) - self.restoring(quat)
+                - self.added_mass @ (np.asarray(nu_dot, dtype=float) - nu_c_dot))
+
     def kinematics(self, x: FloatArray) -> FloatArray:
         """eta_dot = (R(q) v, 1/2 q (0, w)), (7,)."""
         x = np.asarray(x, dtype=float)

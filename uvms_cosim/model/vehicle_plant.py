@@ -9,6 +9,14 @@ system, with no iteration and no delay. Over a communication step Lambda and b a
 extrapolated from the last two communication points; that is the only
 approximation of the split (``docs/model.md``).
 
+With the arm's momentum interface connected as well (its locked rigid inertia and
+relative momentum at frame 0, and the impulse of the water and weight on it over
+the last step), the vehicle also carries the total rigid momentum T of vehicle and
+arm in the world. T changes only by the external impulses of the two, and at each
+communication point nu is the velocity at which vehicle and arm together have T
+(``docs/model.md``, "Momentum exchange"): the exchange then moves momentum between
+them without creating any.
+
 State x = (p, q, nu): 13 floats (``vehicle.py``).
 """
 
@@ -22,7 +30,14 @@ import numpy as np
 from .divergence import DivergenceError
 from .moving_base import Mount
 from .parameters import MountParameters, VehicleParameters
-from .spatial import FloatArray, rotation_to_quaternion, rpy_to_rotation, unpack_symmetric
+from .spatial import (
+    FloatArray,
+    cross,
+    quaternion_to_rotation,
+    rotation_to_quaternion,
+    rpy_to_rotation,
+    unpack_symmetric,
+)
 from .vehicle import VehicleModel
 
 STATE_NAMES = (*(f"position[{k}]" for k in (1, 2, 3)),
@@ -57,12 +72,18 @@ class VehiclePlant:
         self.time = 0.0
         self.x = self._x0.copy()
         self._previous: tuple[float, FloatArray] | None = None
+        self._total: FloatArray | None = None
+        self._own_impulse = np.zeros(6)
+        self._exchanged: tuple | None = None
 
     def reset(self, time: float = 0.0) -> None:
         """Return to the start pose, at rest, at ``time`` (s)."""
         self.time = float(time)
         self.x = self._x0.copy()
         self._previous = None
+        self._total = None
+        self._own_impulse = np.zeros(6)
+        self._exchanged = None
 
     def load(self, inertia: Sequence[float], bias: Sequence[float]
              ) -> tuple[FloatArray, FloatArray]:
@@ -72,18 +93,76 @@ class VehiclePlant:
         return tx.T @ unpack_symmetric(inertia) @ tx, tx.T @ np.asarray(bias, dtype=float)
 
     def acceleration(self, tau: Sequence[float], inertia: Sequence[float],
-                     bias: Sequence[float]) -> FloatArray:
+                     bias: Sequence[float], state: FloatArray | None = None) -> FloatArray:
         """nu_dot now, for the thrust wrench tau (body axes, about the body origin) and
-        the arm's mount interface, (6,)."""
-        return self.model.acceleration(self.x, tau, *self.load(inertia, bias))
+        the arm's mount interface, (6,); ``state`` in place of x (:meth:`exchanged_state`)."""
+        x = self.x if state is None else state
+        return self.model.acceleration(x, tau, *self.load(inertia, bias))
+
+    # ------------------------------------------------------------------ momentum exchange
+    def exchanged_state(self, locked: Sequence[float], momentum: Sequence[float],
+                        arm_impulse: Sequence[float]) -> FloatArray:
+        """x now, with nu from the momentum balance for the arm's momentum interface
+        (21 packed values of its locked rigid inertia and its relative momentum at
+        frame 0, and the external impulse on it over the last step, world); x itself
+        while the interface is not connected (a zero locked inertia), (13,)."""
+        if not any(locked):
+            return self.x
+        return self._exchange(locked, momentum, arm_impulse)[1]
+
+    def _exchange(self, locked, momentum, arm_impulse) -> tuple[FloatArray, FloatArray]:
+        """(T, x with the balanced nu) now; kept until the state or the inputs change,
+        since the outputs and the next step both need it."""
+        key = (*self.x, *locked, *momentum, *arm_impulse)
+        if self._exchanged is None or self._exchanged[0] != key:
+            total = self._total_momentum(locked, momentum, arm_impulse)
+            x = self.x.copy()
+            x[7:13] = self._balanced_nu(total, locked, momentum)
+            self._exchanged = (key, total, x)
+        return self._exchanged[1], self._exchanged[2]
+
+    def _total_momentum(self, locked, momentum, arm_impulse) -> FloatArray:
+        """T now: carried over from the last communication point plus the two external
+        impulses of the step; at the first point, that of x and the arm's state."""
+        if self._total is not None:
+            return self._total + self._own_impulse + np.asarray(arm_impulse, dtype=float)
+        tx = self.mount.transform
+        nu = self.x[7:13]
+        body = (self.model.rigid_mass @ nu
+                + tx.T @ (unpack_symmetric(locked) @ (tx @ nu) + np.asarray(momentum, dtype=float)))
+        return self._to_world(self.x, body)
+
+    def _balanced_nu(self, total: FloatArray, locked, momentum) -> FloatArray:
+        # In body axes about the body origin, T = (M_RB + X^T A X) nu + X^T c.
+        tx = self.mount.transform
+        mass = self.model.rigid_mass + tx.T @ unpack_symmetric(locked) @ tx
+        rhs = self._to_body(self.x, total) - tx.T @ np.asarray(momentum, dtype=float)
+        return np.linalg.solve(mass, rhs)
+
+    @staticmethod
+    def _to_world(x: FloatArray, body: FloatArray) -> FloatArray:
+        """A body-axes momentum or wrench about the body origin as world components
+        about the world origin."""
+        rot = quaternion_to_rotation(x[3:7])
+        lin = rot @ body[:3]
+        return np.concatenate([lin, rot @ body[3:] + cross(x[:3], lin)])
+
+    @staticmethod
+    def _to_body(x: FloatArray, world: FloatArray) -> FloatArray:
+        rot = quaternion_to_rotation(x[3:7])
+        return np.concatenate([rot.T @ world[:3], rot.T @ (world[3:] - cross(x[:3], world[:3]))])
 
     def step(self, t: float, h: float, tau: Sequence[float], inertia: Sequence[float],
-             bias: Sequence[float]) -> None:
+             bias: Sequence[float], locked: Sequence[float] | None = None,
+             momentum: Sequence[float] | None = None,
+             arm_impulse: Sequence[float] | None = None) -> None:
         """Advance from t to t + h (s) with tau held and the arm's interface extrapolated.
 
         The interface is extrapolated linearly from its values at the last two
         communication points (held over the first step), which makes the exchange of
-        the split second order in the step (``docs/model.md``).
+        the split second order in the step (``docs/model.md``). With the arm's
+        momentum interface (see :meth:`exchanged_state`), nu first takes its balanced
+        value, and the step adds up the vehicle's own external impulse.
 
         Raises
         ------
@@ -92,6 +171,9 @@ class VehiclePlant:
         """
         if not h > 0.0:
             raise ValueError(f"step size must be > 0, got {h}")
+        total, x = None, self.x
+        if locked is not None and any(locked):
+            total, x = self._exchange(locked, momentum, arm_impulse)
         now = np.concatenate([np.asarray(inertia, dtype=float), np.asarray(bias, dtype=float)])
         slope = np.zeros(27)
         if self._previous is not None and self._previous[0] < t:
@@ -107,15 +189,24 @@ class VehiclePlant:
             return np.concatenate([kinematics(x), acceleration(x, tau, inertia0 + s * inertia1,
                                                                bias0 + s * bias1)])
 
+        # Without thrust, water or weight the impulse is zero: not summed.
+        with_impulse = total is not None and model.has_external_forces(tau)
+
+        def external(x: FloatArray, k: FloatArray) -> FloatArray:
+            return self._to_world(x, model.external_wrench(x, tau, k[7:13]))
+
         n = max(1, math.ceil(h / self.max_step - 1e-9))
         hs = h / n
-        x = self.x
+        own = np.zeros(6)
         for j in range(n):
             s = j * hs
-            k1 = f(x, s)
-            k2 = f(x + 0.5 * hs * k1, s + 0.5 * hs)
-            k3 = f(x + 0.5 * hs * k2, s + 0.5 * hs)
-            k4 = f(x + hs * k3, s + hs)
+            x2 = x + 0.5 * hs * (k1 := f(x, s))
+            x3 = x + 0.5 * hs * (k2 := f(x2, s + 0.5 * hs))
+            x4 = x + hs * (k3 := f(x3, s + 0.5 * hs))
+            k4 = f(x4, s + hs)
+            if with_impulse:  # the same quadrature as the state's
+                own += (hs / 6.0) * (external(x, k1) + 2.0 * (external(x2, k2)
+                                     + external(x3, k3)) + external(x4, k4))
             x = x + (hs / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
             x[3:7] /= np.linalg.norm(x[3:7])
         if not np.all(np.isfinite(x)):
@@ -125,6 +216,9 @@ class VehiclePlant:
         self.x = x
         self.time = t + h
         self._previous = (float(t), now)
+        self._total = total
+        self._own_impulse = own
+        self._exchanged = None
 
     @property
     def position(self) -> FloatArray:
@@ -139,17 +233,22 @@ class VehiclePlant:
         return self.x[7:13]
 
     def get_state(self) -> tuple[float, ...]:
-        """(time, *x, has_previous, t_previous, *previous interface): everything that
-        determines the future of the vehicle, 43 floats."""
+        """(time, *x, has_previous, t_previous, *previous interface, has_total, *T,
+        *own impulse): everything that determines the future of the vehicle, 56 floats."""
         prev = self._previous
         tail = (0.0, 0.0, *[0.0] * 27) if prev is None else (1.0, prev[0], *prev[1])
-        return (self.time, *(float(v) for v in self.x), *(float(v) for v in tail))
+        total = (0.0, *[0.0] * 6) if self._total is None else (1.0, *self._total)
+        return (self.time, *(float(v) for v in self.x), *(float(v) for v in tail),
+                *(float(v) for v in total), *(float(v) for v in self._own_impulse))
 
     def set_state(self, state: Sequence[float]) -> None:
         """Restore a state from :meth:`get_state`."""
-        if len(state) != 43:
-            raise ValueError(f"vehicle state must have 43 values, got {len(state)}")
+        if len(state) != 56:
+            raise ValueError(f"vehicle state must have 56 values, got {len(state)}")
         self.time = float(state[0])
         self.x = np.array(state[1:14], dtype=float)
         self._previous = ((float(state[15]), np.array(state[16:43], dtype=float))
                           if state[14] else None)
+        self._total = np.array(state[44:50], dtype=float) if state[43] else None
+        self._own_impulse = np.array(state[50:56], dtype=float)
+        self._exchanged = None
