@@ -74,12 +74,13 @@ def fmu_dir(tmp_path_factory) -> Path:
     return out
 
 
-def shortened(source: Path, folder: Path, stop: float) -> Path:
-    """A copy of scenario ``source`` that stops at ``stop`` s."""
+def shortened(source: Path, folder: Path, stop: float, was: float = 5.0) -> Path:
+    """A copy of scenario ``source`` (which stops at ``was`` s) that stops at ``stop`` s."""
     text = source.read_text(encoding="utf-8")
-    assert text.count("stop = 5.0\n") == 1
+    assert text.count(f"stop = {was!r}\n") == 1
     target = folder / source.name
-    target.write_text(text.replace("stop = 5.0\n", f"stop = {stop!r}\n"), encoding="utf-8")
+    target.write_text(text.replace(f"stop = {was!r}\n", f"stop = {stop!r}\n"),
+                      encoding="utf-8")
     return target
 
 
@@ -364,6 +365,29 @@ def test_paper_scenario_in_libcosim_matches_jacobi_over_5_s(tmp_path, fmu_dir, k
     for name in ("rms_e", "max_e", "rms_ee", "max_ee", "pulse_peak_e", "rms_u", "rms_i",
                  "energy"):
         np.testing.assert_allclose(ours[name], jacobi.metrics[name], rtol=1e-6, err_msg=name)
+
+
+VEHICLE_COLUMNS = [*(f"vehicle.position[{k}]" for k in (1, 2, 3)),
+                   *(f"vehicle.nu[{k}]" for k in range(1, 7)), *JOINTS]
+
+
+@pytest.mark.parametrize("name", ["uvms-bluerov-pd", "free-floating"])
+def test_vehicle_in_the_loop_in_libcosim_matches_jacobi(tmp_path, fmu_dir, name):
+    """The coupled systems (six components, the momentum exchange) export and run in
+    libcosim, which reads every signal one step old: that is the master's Jacobi run,
+    not its Gauss-Seidel one (docs/libcosim.md gives the difference over 10 s)."""
+    source = ROOT / "scenarios" / f"{name}.toml"
+    was = 5.0 if name == "free-floating" else 10.0
+    scenario = shortened(source, tmp_path, 0.5, was)
+    archive = ssp.export(scenario, tmp_path / f"{name}.ssp", fmu_dir=fmu_dir)
+    jacobi = master(scenario, fmu_dir, "jacobi", tmp_path / "jacobi")
+    seidel = master(scenario, fmu_dir, "gauss-seidel", tmp_path / "seidel")
+    got = libcosim(archive, VEHICLE_COLUMNS, tmp_path / "lc.csv")
+    assert len(got["time"]) == len(jacobi.time) == 501
+    for col in VEHICLE_COLUMNS:
+        np.testing.assert_allclose(got[col], jacobi.columns[col], rtol=1e-9, atol=1e-12,
+                                   err_msg=col)
+    assert max(np.abs(got[c] - seidel.columns[c]).max() for c in JOINTS) > 1e-9
 
 
 # ---------------------------------------------------------------------- fmpy
