@@ -496,13 +496,16 @@ def export_ssp_command(scenario: str, out: Path, osp: bool, overrides: Sequence[
     kind = "folder" if osp and out.suffix != ".zip" else "file"
     check_target(out, kind=kind, force=force)
     ready_fmus(builtin_names(load_scenario(scenario)), fmu_dir, rebuild)
+    notes: list[str] = []
     try:
         with Staging(out, command, kind=kind, force=force) as staging:
             export(scenario, staging.path, osp=osp, overrides=overrides, fmu_dir=fmu_dir,
-                   stop=stop, step=step)
+                   stop=stop, step=step, note=notes.append)
     except OSError as exc:
         raise CommandError(str(exc)) from None
     print(out)
+    for text in notes:
+        print(f"uvms-cosim export-ssp: {text}", file=sys.stderr)
     return 0
 
 

@@ -93,6 +93,26 @@ def enumeration_connectors(path: str | Path) -> list[str]:
             if connector.find("{*}Enumeration") is not None]
 
 
+def fmi3_components(path: str | Path) -> list[str]:
+    """The components of an .ssp archive whose FMU is an FMI 3.0 FMU, which libcosim
+    does not load; [] for other files (export-ssp writes no FMI 3.0 OSP structure)."""
+    path = Path(path)
+    if path.suffix != ".ssp":
+        return []
+    found = []
+    with zipfile.ZipFile(path) as zf:
+        root = etree.fromstring(zf.read("SystemStructure.ssd"))
+        for component in root.iter(f"{{{SSD_NS}}}Component"):
+            source = component.get("source", "")
+            if source not in zf.namelist():
+                continue
+            with zipfile.ZipFile(zf.open(source)) as fmu:
+                md = etree.fromstring(fmu.read("modelDescription.xml"))
+            if md.get("fmiVersion", "").startswith("3."):
+                found.append(component.get("name"))
+    return found
+
+
 def experiment(path: str | Path) -> tuple[float, float | None, float | None]:
     """(start, stop, step) in s of an .ssp archive, an .ssd, an OSP folder or its XML.
 
@@ -182,6 +202,11 @@ def run_libcosim(path: str | Path, record: Sequence[str] | None = None,
         raise ValueError(f"{path}: no stop time or step size; pass stop (and write the "
                          "file with export-ssp)")
     n = round((stop - start) / step)
+    fmi3 = fmi3_components(path)
+    if fmi3:
+        raise RuntimeError(f"libcosim cannot load {path}: {', '.join(fmi3)} "
+                           f"{'is an FMI 3.0 FMU' if len(fmi3) == 1 else 'are FMI 3.0 FMUs'}, "
+                           "and libcosim runs FMI 1.0 and 2.0 FMUs only")
     enumerations = enumeration_connectors(path)
     if enumerations:
         raise RuntimeError(f"libcosim cannot load {path}: it does not support FMI 2.0 "

@@ -9,8 +9,8 @@
     ``ssd:Component`` whose ``ssd:Connectors`` declare its connected inputs and
     outputs, its recorded outputs and the variables the scenario gives values to;
     those values are an inline ``ssv:ParameterSet`` in ``ssd:ParameterBindings``.
-    Every scalar connection is an ``ssd:Connection``; ``ssd:DefaultExperiment``
-    carries start and stop time and the communication step as an OSP
+    Every scalar connection is an ``ssd:Connection`` (a whole FMI 3.0 array one);
+    ``ssd:DefaultExperiment`` carries start and stop time and the communication step as an OSP
     ``osp:FixedStepAlgorithm`` annotation, so that OSP libcosim runs the archive
     without further arguments.
 
@@ -23,9 +23,12 @@ An Enumeration variable is an ``ssc:Enumeration`` connector naming its type, whi
 ``ssv:Enumeration`` holding the item's name. (OspSystemStructure.xml has no
 enumeration type: there the value is an Integer.)
 
-FMI 3.0 FMUs are refused, with one line naming the component: both files are written
-for OSP libcosim, which runs FMI 1.0 and 2.0 FMUs only (build the FMI 2.0 variants
-with ``uvms-cosim build``).
+FMI 3.0 components: in ``FILE.ssp``, each FMI 3.0 array is one connector and a
+connection between two whole arrays one ``ssd:Connection`` (what SSP 1.0 cannot say
+of arrays is refused, see :mod:`uvms_cosim.export.ssp_arrays`); :func:`export` then
+notes in one line that OSP libcosim does not run the archive. ``--osp`` refuses them
+in one line before anything is written: OspSystemStructure.xml is libcosim's own
+format, and libcosim runs FMI 1.0 and 2.0 FMUs only.
 
 What SSP cannot say is left out: the scenario's ``record`` list (only as connectors)
 and its communication algorithm. libcosim's fixed-step algorithm exchanges values
@@ -41,7 +44,7 @@ element as an extra child.
 from __future__ import annotations
 
 import zipfile
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,6 +64,7 @@ from ..cosim.scenario import (
     with_experiment,
 )
 from ..cosim.service import DEFAULT_FMU_DIR
+from .ssp_arrays import fmi3_variables, ssd_connections, ssd_values
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -80,11 +84,15 @@ SSD_NAME = "SystemStructure.ssd"
 OSP_NAME = "OspSystemStructure.xml"
 
 __all__ = ["NS", "Connector", "connectors", "enumerations", "export", "fmpy_parameter_set",
-           "load_system", "osp_system_structure", "refuse_fmi3", "resource_names",
+           "fmi3_components", "fmi3_note", "load_system", "osp_system_structure",
+           "refuse_fmi3", "resource_names",
            "system_structure",
            "unit_definitions", "value_text", "write_osp", "write_ssp"]
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+_SSP_TYPES = ("Real", "Integer", "Boolean", "String")
+"""The connector types of FMI 3.0 variables (Float64, Int32 and Boolean read as the
+first three, see ``uvms_cosim.cosim.scenario.FMI3_TYPES``)."""
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
@@ -146,9 +154,28 @@ def connectors(system: System) -> dict[str, list[Connector]]:
     names = _enumeration_names(system, named)[0]
     out: dict[str, list[Connector]] = {}
     for inst, model in system.models.items():
+        if model.fmi_version == "3.0":
+            out[inst] = _fmi3_connectors(system, inst, named[inst])
+            continue
         out[inst] = [Connector(v.name, v.causality, v.type, v.unit, names.get((inst, v.name)))
                      for v in model.variables.values() if v.name in named[inst]]
     return out
+
+
+def _fmi3_connectors(system: System, inst: str, named: set[str]) -> list[Connector]:
+    """One connector per FMI 3.0 variable with a named element: an array is one
+    connector, typed and with the unit of its elements (one unit in FMI 3.0)."""
+    model = system.models[inst]
+    out: dict[str, Connector] = {}
+    for name, array in fmi3_variables(model).items():
+        if name in named and array.name not in out:
+            v = model.variables[name]
+            if v.type not in _SSP_TYPES:
+                raise ScenarioError(system.scenario.file, f"components.{inst}",
+                                    f"'{inst}.{array.name}' is an FMI 3.0 {v.type}; an SSP "
+                                    f"connector here is one of {', '.join(_SSP_TYPES)}")
+            out[array.name] = Connector(array.name, v.causality, v.type, v.unit)
+    return list(out.values())
 
 
 def enumerations(system: System) -> dict[str, tuple[tuple[str, int], ...]]:
@@ -271,7 +298,7 @@ def system_structure(system: System, sources: Mapping[str, str] | None = None
                     type_el.set("unit", c.unit)
                 if c.enumeration is not None:
                     type_el.set("name", c.enumeration)
-        values = system.values[inst]
+        values = ssd_values(system, inst)
         if values:
             model = system.models[inst]
             bindings = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
@@ -292,12 +319,12 @@ def system_structure(system: System, sources: Mapping[str, str] | None = None
                                          value=value_text(v.type, values[name]))
                 if v.type == "Real" and v.unit in units:
                     value.set("unit", v.unit)
-    if system.connections:
+    joined = ssd_connections(system)
+    if joined:
         holder = etree.SubElement(sys_el, _q("ssd", "Connections"))
-        for c in system.connections:
-            etree.SubElement(holder, _q("ssd", "Connection"), startElement=c.src,
-                             startConnector=c.src_var, endElement=c.dst,
-                             endConnector=c.dst_var)
+        for src, src_var, dst, dst_var in joined:
+            etree.SubElement(holder, _q("ssd", "Connection"), startElement=src,
+                             startConnector=src_var, endElement=dst, endConnector=dst_var)
     types = enumerations(system)
     if types:
         holder = etree.SubElement(root, _q("ssd", "Enumerations"))
@@ -451,7 +478,8 @@ def load_system(scenario_file: str | Path, overrides: Sequence[str] = (),
 
 def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
            overrides: Iterable[str] = (), fmu_dir: str | Path = DEFAULT_FMU_DIR,
-           stop: float | None = None, step: float | None = None) -> Path:
+           stop: float | None = None, step: float | None = None,
+           note: Callable[[str], None] | None = None) -> Path:
     """Export a scenario as an SSP archive (or, with ``osp``, an OSP system structure).
 
     ``stop`` and ``step`` replace the scenario's default experiment where given.
@@ -463,6 +491,8 @@ def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
     osp : write OspSystemStructure.xml instead of SystemStructure.ssd.
     overrides : ``INSTANCE.VAR=VALUE`` texts, as ``--set``.
     fmu_dir : folder of the built-in FMUs.
+    note : called with :func:`fmi3_note` once the archive is written, when the
+        system has FMI 3.0 components.
 
     Returns
     -------
@@ -471,27 +501,53 @@ def export(scenario_file: str | Path, out: str | Path, *, osp: bool = False,
     Raises
     ------
     ScenarioError
-        For any problem with the scenario, its FMUs or an override.
+        For any problem with the scenario, its FMUs or an override, an FMI 3.0
+        component with ``osp``, and what SSP 1.0 cannot say of an FMI 3.0 array
+        (see :mod:`uvms_cosim.export.ssp_arrays`); nothing is written then.
     """
     system = load_system(scenario_file, list(overrides), fmu_dir, stop, step)
-    refuse_fmi3(system)
-    return write_osp(system, out) if osp else write_ssp(system, out)
+    if osp:
+        refuse_fmi3(system)
+        return write_osp(system, out)
+    written = write_ssp(system, out)
+    text = fmi3_note(system)
+    if text and note is not None:
+        note(text)
+    return written
+
+
+def fmi3_components(system: System) -> list[str]:
+    """The instances whose FMU is an FMI 3.0 FMU, in order."""
+    return [inst for inst, model in system.models.items() if model.fmi_version == "3.0"]
 
 
 def refuse_fmi3(system: System) -> None:
-    """Refuse a system with an FMI 3.0 component, which libcosim cannot run.
+    """Refuse an OSP export of a system with an FMI 3.0 component: OspSystemStructure.xml
+    is libcosim's own format, and libcosim does not run FMI 3.0.
 
     Raises
     ------
     ScenarioError
         Naming the first FMI 3.0 component.
     """
-    for inst, model in system.models.items():
-        if model.fmi_version == "3.0":
-            raise ScenarioError(system.scenario.file, f"components.{inst}.fmu",
-                                f"{model.path} is an FMI 3.0 FMU, and export-ssp writes for "
-                                "OSP libcosim, which runs FMI 1.0 and 2.0 FMUs only; use the "
-                                "FMI 2.0 build ('uvms-cosim build')")
+    for inst in fmi3_components(system):
+        raise ScenarioError(system.scenario.file, f"components.{inst}.fmu",
+                            f"{system.models[inst].path} is an FMI 3.0 FMU, and --osp writes "
+                            "for OSP libcosim, which does not run FMI 3.0 (FMI 1.0 and 2.0 "
+                            "only); leave out --osp for an SSP archive, or use the FMI 2.0 "
+                            "build ('uvms-cosim build')")
+
+
+def fmi3_note(system: System) -> str | None:
+    """The line that says an SSP archive with FMI 3.0 components does not run in OSP
+    libcosim; None without FMI 3.0 components."""
+    insts = fmi3_components(system)
+    if not insts:
+        return None
+    which = (f"component {insts[0]} is an FMI 3.0 FMU" if len(insts) == 1
+             else f"components {', '.join(insts)} are FMI 3.0 FMUs")
+    return (f"note: {which}: OSP libcosim does not run this archive (it runs FMI 1.0 and "
+            "2.0 FMUs only); run it in an SSP host that supports FMI 3.0")
 
 
 def fmpy_parameter_set(ssp_file: str | Path):
