@@ -183,3 +183,24 @@ def test_fmi3_arrays_get_the_unit_and_size_checks(fmus3, tmp_path, connection, m
     first = connection.replace('", "', '" -> "')
     assert done.stderr == (f"uvms-cosim: error: {scenario}: connections #1 ({first}): "
                            f"{message}\n")
+
+
+def test_run_from_a_start_time_other_than_zero_equals_fmi2(fmus, fmus3_dir, tmp_path):
+    """The FMI 3.0 FMUs start at the experiment's start time (which pythonfmu3 does not
+    pass on; the guard does), as the FMI 2.0 ones do."""
+    from uvms_cosim.model.trajectory import SinusoidalTrajectory
+
+    fmus2_dir = next(iter(fmus.values())).parent
+    text = (REPO / "scenarios" / "paper-nn.toml").read_text(encoding="utf-8")
+    assert text.count("start = 0.0\n") == 1 and text.count("stop = 5.0\n") == 1
+    scenario = tmp_path / "late.toml"
+    scenario.write_text(text.replace("start = 0.0\n", "start = 1.0\n")
+                        .replace("stop = 5.0\n", "stop = 1.2\n"), encoding="utf-8")
+    fmi2 = _run(scenario, fmus2_dir, tmp_path / "fmi2")
+    fmi3 = _run(scenario, fmus3_dir, tmp_path / "fmi3")
+    _assert_columns_agree(fmi3, fmi2)
+    time, columns, data = fmi3
+    assert (time[0], len(time)) == (1.0, 201)
+    # The reference starts where the trajectory is at t = 1 s, not at t = 0.
+    q_d = SinusoidalTrajectory().evaluate(1.0)[0]
+    assert [data[0, columns.index(f"traj.q_d[{k}]")] for k in (1, 2, 3)] == q_d

@@ -77,24 +77,45 @@ def test_do_step_sets_event_and_early_return_flags(bare, guarded):
 
 
 _START_TIME = """
+slave.enterInitializationMode(startTime=1.0)
+print(repr(slave.getFloat64([vr['q_d']], nValues=3)[1]))
+slave.exitInitializationMode()
+slave.doStep(currentCommunicationPoint=1.0, communicationStepSize=0.5)
+print(repr(slave.getFloat64([vr['q_d']], nValues=3)[1]))
+"""
+
+
+def test_start_time_other_than_zero_is_passed_on_to_the_model(bare, guarded):
+    """pythonfmu3 does not pass the start time on: the bare FMU's reference when
+    initialized at t = 1 s is the one of t = 0 (amplitude 1, phase pi/2 for joint 2:
+    cos(0) = 1); a step then takes the host's communication point. The guarded FMU's
+    are the trajectory's at 1 s and, after the step, at 1.5 s."""
+    from uvms_cosim.model.trajectory import SinusoidalTrajectory
+
+    reference = SinusoidalTrajectory()
+    done = _child(_START_TIME, bare / "JointTrajectory.fmu")
+    assert done.stdout.splitlines() == [
+        repr(reference.evaluate(0.0)[0][1]), repr(reference.evaluate(1.5)[0][1])], done.stderr
+    assert reference.evaluate(0.0)[0][1] == 1.0 != reference.evaluate(1.0)[0][1]
+    done = _child(_START_TIME, guarded / "JointTrajectory.fmu")
+    assert done.stdout.splitlines() == [
+        repr(reference.evaluate(1.0)[0][1]), repr(reference.evaluate(1.5)[0][1])], done.stderr
+
+
+_NONFINITE_START = """
 try:
-    slave.enterInitializationMode(startTime=1.0)
-    print(slave.getFloat64([vr['q_d']], nValues=3)[1])
+    slave.enterInitializationMode(startTime=float('nan'))
 except Exception as exc:
     print('refused', type(exc).__name__)
 print(log[-1] if log else '')
 """
 
 
-def test_start_time_other_than_zero_is_refused_rather_than_dropped(bare, guarded):
-    """pythonfmu3 does not pass the start time on: the bare FMU's reference at t = 1 s
-    is the one of t = 0 (amplitude 1, phase pi/2 for joint 2: cos(0) = 1)."""
-    done = _child(_START_TIME, bare / "JointTrajectory.fmu")
-    assert done.stdout.splitlines()[0] == "1.0", done.stderr
-    done = _child(_START_TIME, guarded / "JointTrajectory.fmu")
+def test_non_finite_start_time_is_refused(guarded):
+    done = _child(_NONFINITE_START, guarded / "JointTrajectory.fmu")
     assert done.stdout.splitlines() == [
         "refused FMICallException",
-        "fmi3EnterInitializationMode: startTime 1: this FMU starts at 0 s only"], done.stderr
+        "fmi3EnterInitializationMode: startTime nan must be finite"], done.stderr
 
 
 _AFTER_FAILURE = """
@@ -201,8 +222,17 @@ def test_pythonfmu3_array_setter_fails_with_numpy_2_4():
     with pytest.raises(ValueError, match="plant: 3 values expected for these variables, "
                                          "got 2"):
         plant.set_float64([0], [1.0, 2.0])
+    time_vr = len(plant.arrays) - 1
     with pytest.raises(TypeError, match="plant: cannot set the independent variable time"):
-        plant.set_float64([len(plant.arrays) - 1], [1.0])
+        plant.set_float64([0, time_vr], [1.0, 2.0, 3.0, 1.0])
+    # Alone and before initialization, a set of time is the start time (the guard's
+    # fmi3EnterInitializationMode makes it); after, it is refused.
+    plant.set_float64([time_vr], [2.0])
+    plant.enter_initialization_mode()
+    plant.exit_initialization_mode()
+    assert plant.get_float64([time_vr]) == [2.0]
+    with pytest.raises(TypeError, match="plant: cannot set the independent variable time"):
+        plant.set_float64([time_vr], [1.0])
 
 
 def test_exported_functions_are_fmi3_only(guarded):

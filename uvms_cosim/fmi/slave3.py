@@ -119,6 +119,11 @@ class ComponentSlave3(ComponentLogic, Fmi3Slave):
 
     def set_float64(self, vrs: list[int], values: list[float]) -> None:
         if self._time_vr in vrs:
+            if list(vrs) == [self._time_vr] and len(values) == 1 and not self._initialized:
+                # The start time, from the C layer's fmi3EnterInitializationMode
+                # (pythonfmu3 does not pass it on).
+                self.setup_experiment(float(values[0]))
+                return
             raise TypeError(f"{self.instance_name}: cannot set the independent variable time")
         scalars = self._scalars(vrs)
         self.set_real(scalars, self._values_for(scalars, values))

@@ -425,13 +425,21 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefi
     if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0))
         return reject(g, "fmi3EnterInitializationMode: tolerance %g must be finite and > 0",
                       tolerance);
-    /* pythonfmu3 does not pass the start time on to the model, which starts at 0. */
-    if (startTime != 0.0)
-        return reject(g, "fmi3EnterInitializationMode: startTime %.17g: this FMU starts "
-                         "at 0 s only", startTime);
+    if (!isfinite(startTime))
+        return reject(g, "fmi3EnterInitializationMode: startTime %g must be finite",
+                      startTime);
     if (stopTimeDefined && !(isfinite(stopTime) && stopTime > startTime))
         return reject(g, "fmi3EnterInitializationMode: stopTime %.17g must be finite and "
                          "after startTime %.17g", stopTime, startTime);
+    /* pythonfmu3 drops the start time: the guard hands it to the model as a set of the
+     * independent variable before initialization, a set it refuses to hosts. */
+    if (startTime != 0.0) {
+        const fmi3ValueReference time_vr = GUARD_N_VARIABLES - 1;
+        fmi3Status set = forwarded(g, "fmi3EnterInitializationMode",
+                                   INNER(SetFloat64)(g->inner, &time_vr, 1, &startTime, 1));
+        if (set > fmi3Warning)
+            return set;
+    }
     fmi3Status status = forwarded(g, "fmi3EnterInitializationMode",
                                   INNER(EnterInitializationMode)(
                                       g->inner, toleranceDefined, tolerance, startTime,
