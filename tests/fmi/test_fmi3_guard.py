@@ -181,6 +181,8 @@ def test_validate_passes_the_guarded_fmi3_fmu(guarded):
                  "bad call: doStep before initialization", "bad call: NaN input q",
                  "bad call: setReal on output u_e", "invalid parameter u_max = -1"):
         assert results[name] == "passed", name
+    (reset,) = [line for line in done.stdout.splitlines() if line.split()[:1] == ["reset"]]
+    assert reset.split(None, 2)[2] == "35 steps after fmi3Reset identical to a fresh instance"
 
 
 def test_validate_finds_what_bare_pythonfmu3_accepts(bare):

@@ -235,6 +235,9 @@ class FmuUnderTest:
     REAL = "Real"
     """The model description's name of the type that setReal sets."""
     STATUS_NAMES = STATUS_NAMES
+    RESET = "fmi2Reset"
+    SET_STATE = "fmi2SetFMUstate"
+    """The names of the calls that the reports of the reset and state checks name."""
 
     def __init__(self, path: Path, unzip_dir: Path) -> None:
         from fmpy import extract, read_model_description
@@ -473,7 +476,7 @@ def check_state(fmu: FmuUnderTest) -> Check:
         fmu.free(slave)
     difference = first_difference(fmu.output_names, second, first, SAVE_AFTER)
     if difference:
-        return failed(name, f"after fmi2SetFMUstate the outputs differ: {difference}")
+        return failed(name, f"after {fmu.SET_STATE} the outputs differ: {difference}")
     return passed(name, f"saved at step {SAVE_AFTER}, {COMPARE_STEPS} steps identical")
 
 
@@ -512,7 +515,7 @@ def check_serialized_state(fmu: FmuUnderTest) -> Check:
 
 
 def check_reset(fmu: FmuUnderTest) -> Check:
-    """A run after fmi2Reset equals a fresh instance's run, bit for bit."""
+    """A run after a reset equals a fresh instance's run, bit for bit."""
     name = "reset"
     parameters = fmu.exercise_parameters
     slave, _ = fmu.instantiate("reset")
@@ -535,13 +538,15 @@ def check_reset(fmu: FmuUnderTest) -> Check:
     problems = []
     difference = first_difference(fmu.output_names, again, fresh)
     if difference:
-        problems.append(f"the run after fmi2Reset differs from a fresh instance's: {difference}")
+        problems.append(f"the run after {fmu.RESET} differs from a fresh instance's: "
+                        f"{difference}")
     difference = first_difference(fmu.output_names, first, fresh)
     if difference:
         problems.append(f"two fresh instances' runs differ: {difference}")
     if problems:
         return failed(name, problems)
-    return passed(name, f"{COMPARE_STEPS} steps after fmi2Reset identical to a fresh instance")
+    return passed(name, f"{COMPARE_STEPS} steps after {fmu.RESET} identical to a fresh "
+                        "instance")
 
 
 @dataclass(frozen=True)
@@ -853,6 +858,8 @@ class Fmu3UnderTest(FmuUnderTest):
 
     REAL = "Float64"
     STATUS_NAMES = tuple(s.replace("fmi2", "fmi3") for s in STATUS_NAMES)
+    RESET = "fmi3Reset"
+    SET_STATE = "fmi3SetFMUState"
 
     def __init__(self, path: Path, unzip_dir: Path) -> None:
         super().__init__(path, unzip_dir)
