@@ -128,7 +128,8 @@ def test_fmi3_arrays_are_one_connector_and_one_connection(fmus3, tmp_path, capsy
 
 def test_element_connections_of_whole_arrays_are_one_connection(fmus3, tmp_path):
     fmu3 = next(iter(fmus3.values())).parent
-    by_element = [[f"plant.q[{k}]", f"ctrl.q[{k}]"] for k in (1, 2, 3)] + LOOP[1:]
+    # In any order: the connection is whole when every element k meets element k.
+    by_element = [[f"plant.q[{k}]", f"ctrl.q[{k}]"] for k in (3, 1, 2)] + LOOP[1:]
     notes: list[str] = []
     out = ssp.export(scenario(tmp_path, fmu3, connections=by_element), tmp_path / "e.ssp",
                      note=notes.append)

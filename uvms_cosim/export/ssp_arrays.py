@@ -145,7 +145,8 @@ def ssd_connections(system: System) -> list[tuple[str, str, str, str]]:
                                 f"'{array}' is an FMI 3.0 array and '{scalar}' is not; an "
                                 "SSP 1.0 connection joins two whole variables, so an FMI "
                                 "3.0 array connects only to an FMI 3.0 array of the same size")
-        if pairs != list(zip(va.elements, vb.elements)):
+        whole = set(zip(va.elements, vb.elements))
+        if len(va.elements) != len(vb.elements) or set(pairs) != whole:
             joined = ", ".join(f"{x} -> {y}" for x, y in pairs)
             raise ScenarioError(system.scenario.file, entry,
                                 f"connects the FMI 3.0 arrays '{src}.{a}' ({len(va.elements)} "
