@@ -53,6 +53,17 @@ def fmus3(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
+def standalone3_build(tmp_path_factory) -> tuple[subprocess.CompletedProcess, Path]:
+    """``uvms-cosim build --fmi-version 3 --standalone --out DIR``, run once per
+    session: (the finished command, DIR)."""
+    out = tmp_path_factory.mktemp("standalone3") / "fmus"
+    done = subprocess.run([sys.executable, "-m", "uvms_cosim", "build", "--fmi-version",
+                           "3", "--standalone", "--out", str(out)],
+                          capture_output=True, text=True, timeout=900)
+    return done, out
+
+
+@pytest.fixture(scope="session")
 def tank_fmu(tmp_path_factory) -> Path:
     """tests/c_fmu/Tank.c compiled into an FMU: a third-party FMU, independent of
     pythonfmu and of this project."""

@@ -6,6 +6,7 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 import zipfile
+from pathlib import Path
 
 import pytest
 
@@ -17,12 +18,32 @@ def cli(*args) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=600)
 
 
-def test_standalone_fmi3_is_refused(tmp_path):
-    done = cli("build", "--fmi-version", "3", "--standalone", "--out", tmp_path / "x")
-    assert done.returncode == 2
-    assert done.stderr == ("uvms-cosim: error: --standalone: standalone FMUs are built for "
-                           "FMI 2.0 only; leave out --fmi-version 3 or --standalone\n")
-    assert not (tmp_path / "x").exists()
+@pytest.mark.fmi
+def test_build_fmi3_standalone_prints_the_fmus_it_wrote(standalone3_build):
+    done, out = standalone3_build
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == [str(out / f"{name}.fmu") for name in COMPONENTS]
+    sizes = [f"{name}.fmu: {(out / f'{name}.fmu').stat().st_size / 1e6:.1f} MB"
+             for name in COMPONENTS]
+    assert done.stderr.splitlines() == sizes
+    for name in COMPONENTS:
+        with zipfile.ZipFile(out / f"{name}.fmu") as zf:
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+            assert "resources/python-runtime.zip" in zf.namelist()
+        assert root.get("fmiVersion") == "3.0"
+
+
+def test_build_fmi3_standalone_defaults_to_its_own_folder(monkeypatch):
+    from uvms_cosim import cli as cli_module
+
+    calls = []
+    monkeypatch.setattr(cli_module, "build_command", lambda *args: calls.append(args) or 0)
+    assert cli_module.main(["build", "--fmi-version", "3", "--standalone"]) == 0
+    assert cli_module.main(["build", "--fmi-version", "3"]) == 0
+    assert cli_module.main(["build", "--standalone"]) == 0
+    assert calls == [(Path("build/fmus-fmi3-standalone"), True, 3),
+                     (Path("build/fmus-fmi3"), False, 3),
+                     (Path("build/fmus-standalone"), True, 2)]
 
 
 def test_unknown_fmi_version_is_refused():

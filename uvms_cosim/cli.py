@@ -57,6 +57,7 @@ class CommandError(Exception):
 # --------------------------------------------------------------------------- FMUs
 STANDALONE_FMU_DIR = Path("build/fmus-standalone")
 FMI3_FMU_DIR = Path("build/fmus-fmi3")
+FMI3_STANDALONE_FMU_DIR = Path("build/fmus-fmi3-standalone")
 
 
 def build_command(out: Path, standalone: bool = False, fmi_version: int = 2) -> int:
@@ -64,9 +65,6 @@ def build_command(out: Path, standalone: bool = False, fmi_version: int = 2) -> 
     stdout, each FMU's size to stderr."""
     from .fmi.build import build_fmus
 
-    if standalone and fmi_version == 3:
-        raise CommandError("--standalone: standalone FMUs are built for FMI 2.0 only; "
-                           "leave out --fmi-version 3 or --standalone")
     check_fmu_dir(out, must_exist=False, option="--out")
     for path in build_fmus(Path(out), standalone=standalone, fmi_version=fmi_version):
         print(path)
@@ -418,7 +416,8 @@ def _parser() -> argparse.ArgumentParser:
                        description="Build every built-in FMU.")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: build/fmus, build/fmus-standalone "
-                        "with --standalone, build/fmus-fmi3 with --fmi-version 3)")
+                        "with --standalone, build/fmus-fmi3 with --fmi-version 3, "
+                        "build/fmus-fmi3-standalone with both)")
     p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2, metavar="{2,3}",
                    help="build FMI 2.0 (default) or FMI 3.0 co-simulation FMUs")
     p.add_argument("--standalone", action="store_true",
@@ -619,8 +618,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # The command as typed, recorded in the manifest of what it writes.
         command = ["uvms-cosim", *(sys.argv[1:] if argv is None else map(str, argv))]
         if args.command == "build":
-            default = (FMI3_FMU_DIR if args.fmi_version == 3 else
-                       STANDALONE_FMU_DIR if args.standalone else DEFAULT_FMU_DIR)
+            default = {(2, False): DEFAULT_FMU_DIR, (2, True): STANDALONE_FMU_DIR,
+                       (3, False): FMI3_FMU_DIR, (3, True): FMI3_STANDALONE_FMU_DIR
+                       }[args.fmi_version, args.standalone]
             return build_command(args.out or default, args.standalone, args.fmi_version)
         if args.command == "validate":
             return validate_command(args.fmus, args.fmu_dir, not args.no_rebuild)

@@ -2,7 +2,7 @@
  * load and run without Python in the host process.
  *
  *   host3 LIBRARY RESOURCE_PATH TOKEN [-h STEP] [-T STOP] [-r VR=V1[:V2...]]
- *         [-i VR=VALUE] [-b VR=0|1] [-s] [-t] -o VR:N[,VR:N...]
+ *         [-i VR=VALUE] [-b VR=0|1] [-s] [-t] [-l] -o VR:N[,VR:N...]
  *
  * -r sets a Float64 variable (an array: its values separated by ':'), -i an Int32 and
  * -b a Boolean variable, in initialization mode. Runs fixed steps of STEP (default
@@ -11,7 +11,7 @@
  * FMU state, serializes and deserializes it, runs to the end, restores the state and
  * runs the second half again: the CSV then has the second half twice. -t makes each
  * step (doStep, then the get of the outputs) on a new thread, started after the
- * previous one ended (not with -s). Exits with 0, or 1 after the first FMI call that does not return
+ * previous one ended (not with -s). -l instantiates with loggingOn. Exits with 0, or 1 after the first FMI call that does not return
  * fmi3OK.
  */
 #include <dlfcn.h>
@@ -49,8 +49,8 @@ static size_t output_sizes[MAX_VALUES], n_outputs, n_output_values;
 static void usage(const char *why)
 {
     fprintf(stderr, "host3: %s\nusage: host3 LIBRARY RESOURCE_PATH TOKEN [-h STEP] "
-                    "[-T STOP] [-r VR=V1[:V2...]] [-i VR=VALUE] [-b VR=0|1] [-s] "
-                    "-o VR:N[,VR:N...]\n", why);
+                    "[-T STOP] [-r VR=V1[:V2...]] [-i VR=VALUE] [-b VR=0|1] [-s] [-t] "
+                    "[-l] -o VR:N[,VR:N...]\n", why);
     exit(2);
 }
 
@@ -122,12 +122,14 @@ int main(int argc, char **argv)
     if (argc < 4)
         usage("missing arguments");
     double h = 0.01, stop = 1.0;
-    int state_round_trip = 0, hop = 0;
+    int state_round_trip = 0, hop = 0, logging = 0;
     for (int k = 4; k < argc; k++) {
         if (!strcmp(argv[k], "-s"))
             state_round_trip = 1;
         else if (!strcmp(argv[k], "-t"))
             hop = 1;
+        else if (!strcmp(argv[k], "-l"))
+            logging = 1;
         else if (k + 1 >= argc)
             usage("an option needs a value");
         else if (!strcmp(argv[k], "-h"))
@@ -161,7 +163,8 @@ int main(int argc, char **argv)
 
     char name[] = "host3";
     fmi3Instance c = fmi3InstantiateCoSimulation(name, argv[3], argv[2], fmi3False,
-                                                 fmi3False, fmi3False, fmi3False, NULL, 0,
+                                                 logging ? fmi3True : fmi3False, fmi3False,
+                                                 fmi3False, NULL, 0,
                                                  name, logger, NULL);
     if (!c) {
         fprintf(stderr, "host3: fmi3InstantiateCoSimulation returned NULL\n");

@@ -47,15 +47,19 @@ def fmu3_dirs(fmus3, tmp_path_factory) -> dict[str, Path]:
     return folders
 
 
-@pytest.fixture(scope="module")
-def host3(tmp_path_factory) -> Path:
+def compile_host3(out: Path) -> Path:
+    """tests/c_host/host3.c compiled into the program ``out``."""
     from uvms_cosim.fmi.guard3.build import fmi3_header_dir
 
-    out = tmp_path_factory.mktemp("host3") / "host3"
     subprocess.run(["gcc", "-std=gnu11", "-O2", "-Wall", "-Wextra", "-Werror",
                     f"-I{fmi3_header_dir()}", str(HOST3_SOURCE), "-o", str(out), "-ldl",
                     "-lm", "-lpthread"], check=True, capture_output=True, text=True)
     return out
+
+
+@pytest.fixture(scope="module")
+def host3(tmp_path_factory) -> Path:
+    return compile_host3(tmp_path_factory.mktemp("host3") / "host3")
 
 
 def _token(fmu_dir: Path) -> str:

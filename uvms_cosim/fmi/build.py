@@ -201,16 +201,18 @@ def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = Tr
         For a name that is not in ``declarations.COMPONENTS``.
     ValueError
         For a standalone FMU without the guard, which is what starts its runtime, or
-        of FMI 3.0 (not available), or an FMI version other than 2 and 3.
+        with a runtime traced for another FMI version, or an FMI version other than 2
+        and 3.
     """
     if fmi_version not in FMI_VERSIONS:
         raise ValueError(f"FMI version {fmi_version!r}: expected 2 or 3")
     if runtime is not None and not guard:
         raise ValueError(f"{name}: a standalone FMU needs the FMI guard")
+    if runtime is not None and runtime.fmi_version != fmi_version:
+        raise ValueError(f"{name}: the runtime is traced for FMI {runtime.fmi_version}.0, "
+                         f"the FMU is built for FMI {fmi_version}.0")
     if fmi_version == 3:
-        if runtime is not None:
-            raise ValueError(f"{name}: standalone FMUs are built for FMI 2.0 only")
-        return _build_fmu3(name, Path(out_dir), guard=guard)
+        return _build_fmu3(name, Path(out_dir), guard=guard, runtime=runtime)
     from pythonfmu import FmuBuilder  # imported here: the FMUs never need the builder
 
     component = COMPONENTS[name]
@@ -254,7 +256,7 @@ def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = Tr
     return target
 
 
-def _build_fmu3(name: str, out_dir: Path, *, guard: bool) -> Path:
+def _build_fmu3(name: str, out_dir: Path, *, guard: bool, runtime: Runtime | None) -> Path:
     """The FMI 3.0 part of :func:`build_fmu`."""
     from pythonfmu3 import FmuBuilder  # imported here: the FMUs never need the builder
 
@@ -276,16 +278,24 @@ def _build_fmu3(name: str, out_dir: Path, *, guard: bool) -> Path:
             zf.extractall(unzipped)
         md_path = unzipped / "modelDescription.xml"
         md_path.write_bytes(model_description(component, md_path.read_bytes()))
-        guarded = guard and install_guard3(unzipped, component)
-        write_documentation(unzipped, name, standalone=False, fmi_version=3)
-        _write_record(unzipped, name, {"guard": guarded, "fmi_version": 3})
+        guarded = guard and install_guard3(unzipped, component,
+                                           standalone=runtime is not None)
+        if runtime is not None:
+            runtime.install(unzipped)
+        write_documentation(unzipped, name, standalone=runtime is not None, fmi_version=3)
+        options: dict[str, object] = {"guard": guarded, "fmi_version": 3}
+        if runtime is not None:
+            options["standalone"] = True
+        _write_record(unzipped, name, options)
         target = out_dir / f"{name}.fmu"
         _zip_dir(unzipped, target)
     return target
 
 
-def install_guard3(fmu_dir: Path, component: Component) -> bool:
-    """Install the compiled FMI 3.0 guard into an unzipped FMI 3.0 FMU, if available.
+def install_guard3(fmu_dir: Path, component: Component, *, standalone: bool = False
+                   ) -> bool:
+    """Install the compiled FMI 3.0 guard into an unzipped FMI 3.0 FMU, if available
+    (``standalone``: compiled for the runtime bundled in the FMU).
 
     Returns
     -------
@@ -295,7 +305,7 @@ def install_guard3(fmu_dir: Path, component: Component) -> bool:
         return False
     from . import guard3
 
-    guard3.install(fmu_dir, component)
+    guard3.install(fmu_dir, component, standalone=standalone)
     return True
 
 
@@ -334,15 +344,15 @@ def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None =
         raise KeyError(f"unknown FMU(s) {unknown}; known: {list(COMPONENTS)}")
     if not _builder_has_binaries(fmi_version):
         return _build_in_subprocess(Path(out_dir), selected, guard, standalone, fmi_version)
-    if fmi_version == 3:
-        return [build_fmu(name, out_dir, guard=guard, fmi_version=3) for name in selected]
     bundled = None
     if standalone:  # one runtime for all, traced together, each module compiled once
-        bundled = Runtime()
+        bundled = Runtime(fmi_version=fmi_version)
         with tempfile.TemporaryDirectory(prefix="uvms_trace_") as tmp:
-            slaves = [_stage(name, Path(tmp)).stem for name in COMPONENTS]
+            slaves = [_stage(name, Path(tmp), fmi_version).stem for name in COMPONENTS
+                      if slave_module(name, fmi_version).is_file()]
             bundled.trace(Path(tmp), slaves)
-    return [build_fmu(name, out_dir, guard=guard, runtime=bundled) for name in selected]
+    return [build_fmu(name, out_dir, guard=guard, runtime=bundled, fmi_version=fmi_version)
+            for name in selected]
 
 
 def _builder_has_binaries(fmi_version: int = 2) -> bool:

@@ -18,9 +18,10 @@ from .readme import readme_text
 
 def host_requirements(standalone: bool, fmi_version: int = 2) -> str:
     """The "Host requirements" section (markdown) for a normal or a standalone build
-    (of FMI 2.0; the FMI 3.0 build has no standalone variant)."""
+    of FMI ``fmi_version`` (2 or 3)."""
     version = f"{sys.version_info.major}.{sys.version_info.minor}"
     machine = platform.machine()
+    platform_folder = "linux64" if fmi_version == 2 else "x86_64-linux"
     if standalone:
         body = [
             f"This FMU carries its own Python {platform.python_version()} runtime and numpy "
@@ -29,11 +30,13 @@ def host_requirements(standalone: bool, fmi_version: int = 2) -> str:
             "unpacks it into `resources/python/` the first time it starts its own "
             "interpreter, so the folder the host unzipped the FMU into must be writable.",
             "",
-            f"- A C or C++ host (libcosim, fmusim, ...) on linux64 ({machine}) needs only "
-            "the system's glibc (2.36 or newer), libstdc++, libz and libffi.",
-            f"- A Python {version} host (fmpy, libcosimpy) shares its own interpreter and "
-            "numpy with the FMU; a host of another Python version runs the bundled "
-            "runtime in a link-map namespace of its own. The FMU's log says which.",
+            f"- A C or C++ host ({'libcosim, fmusim' if fmi_version == 2 else 'fmusim'}, "
+            f"...) on {platform_folder} ({machine}) needs only the system's glibc (2.36 or "
+            "newer), libstdc++, libz and libffi.",
+            f"- A Python {version} host "
+            f"({'fmpy, libcosimpy' if fmi_version == 2 else 'fmpy'}) shares its own "
+            "interpreter and numpy with the FMU; a host of another Python version runs the "
+            "bundled runtime in a link-map namespace of its own. The FMU's log says which.",
         ]
     else:
         body = [
@@ -50,9 +53,8 @@ def host_requirements(standalone: bool, fmi_version: int = 2) -> str:
             "point it elsewhere.",
             "- For a machine without that Python, build the standalone FMUs: "
             "`uvms-cosim build --standalone`." if fmi_version == 2 else
-            "- For a machine without that Python, use the standalone FMI 2.0 FMUs "
-            "(`uvms-cosim build --standalone`): the FMI 3.0 build has no standalone "
-            "variant.",
+            "- For a machine without that Python, build the standalone FMUs: "
+            "`uvms-cosim build --fmi-version 3 --standalone`.",
         ]
     return "\n".join(["## Host requirements", "", *body, ""])
 

@@ -22,9 +22,10 @@ where the host's Python of the same version runs the FMU. The folder holds
 
 What the code imports is found by running it: a child interpreter, as isolated as the
 embedded one, loads the FMUs' slave classes, takes an instance of each through the
-calls pythonfmu makes (including FMU state and an exception report), and lists the
-modules it ended up with. Every FMU of one build gets the runtime of all of them: in
-one process the FMUs share the interpreter the first one started.
+calls pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) makes (including FMU state and an
+exception report), and lists the modules it ended up with. Every FMU of one build
+gets the runtime of all of them: in one process the FMUs share the interpreter the
+first one started.
 
 The licences of what is bundled go to ``documentation/licenses/``.
 """
@@ -70,28 +71,33 @@ _FALLBACKS = ("_md5", "_sha1", "_sha256")
 
 _TRACE = r"""
 import importlib, json, sys, traceback
-site, resources, names = sys.argv[1], sys.argv[2], sys.argv[3:]
+fmi_version, site, resources, names = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
 sys.path.insert(0, resources)
 sys.path.append(site)
-from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Causality
+if fmi_version == "3":
+    from pythonfmu3 import Fmi3Slave as Slave
+    from pythonfmu3.enums import Fmi3Causality as Causality
+    setup = (0.0,)
+else:
+    from pythonfmu import Fmi2Slave as Slave
+    from pythonfmu.enums import Fmi2Causality as Causality
+    setup = (0.0, 1.0, None)
 for name in names:
     module = importlib.import_module(name)
     cls = next(v for v in vars(module).values()
-               if isinstance(v, type) and issubclass(v, Fmi2Slave) and v.__module__ == name)
+               if isinstance(v, type) and issubclass(v, Slave) and v.__module__ == name)
     slave = cls(instance_name="trace", resources=resources, logger=0, visible=0)
     slave._get_log_queue()
-    by_type = {}
+    by_type = {}  # real, integer, boolean (FMI 2.0); float64, int32, boolean (3.0)
     for vr, var in slave.vars.items():
         by_type.setdefault(type(var).__name__.lower(), []).append((vr, var))
-    slave.setup_experiment(0.0, 1.0, None)
+    slave.setup_experiment(*setup)
     slave.enter_initialization_mode()
     for kind, variables in by_type.items():
-        values = getattr(slave, "get_" + kind)([vr for vr, _ in variables])
-        inputs = [(vr, v) for (vr, var), v in zip(variables, values)
-                  if var.causality == Fmi2Causality.input]
+        getattr(slave, "get_" + kind)([vr for vr, _ in variables])
+        inputs = [vr for vr, var in variables if var.causality == Causality.input]
         if inputs:
-            getattr(slave, "set_" + kind)([vr for vr, _ in inputs], [v for _, v in inputs])
+            getattr(slave, "set_" + kind)(inputs, getattr(slave, "get_" + kind)(inputs))
     slave.exit_initialization_mode()
     for k in range(3):
         slave.do_step(k * 1e-3, 1e-3)
@@ -110,13 +116,18 @@ for name, mod in sorted(sys.modules.items()):
     found[name] = origin if origin and origin.startswith("/") else None
 print(json.dumps(found))
 """
+"""Runs the slave classes through the calls pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0)
+makes: both name their value accessors after the variable types (``get_real``,
+``get_float64`` ...), so one script covers both; an FMI 3.0 array is one variable of
+several values."""
 
 
-def traced_modules(resources: Path, slaves: Sequence[str], site: Path
-                   ) -> dict[str, str | None]:
+def traced_modules(resources: Path, slaves: Sequence[str], site: Path,
+                   fmi_version: int = 2) -> dict[str, str | None]:
     """{module name: file it was loaded from, or None} after running the slave modules
     ``slaves`` of the folder ``resources`` (laid out as an FMU's resources folder) with
-    numpy from ``site``.
+    numpy from ``site``, through the calls of pythonfmu (``fmi_version`` 2) or
+    pythonfmu3 (3).
 
     Raises
     ------
@@ -124,8 +135,8 @@ def traced_modules(resources: Path, slaves: Sequence[str], site: Path
         When the Python code fails in the child interpreter (its output is in the
         message).
     """
-    done = subprocess.run([sys.executable, "-I", "-S", "-c", _TRACE, str(site),
-                           str(resources), *slaves],
+    done = subprocess.run([sys.executable, "-I", "-S", "-c", _TRACE, str(fmi_version),
+                           str(site), str(resources), *slaves],
                           capture_output=True, text=True, timeout=300)
     if done.returncode != 0:
         raise RuntimeError(f"running the Python code of {list(slaves)} in {resources} to "
@@ -152,6 +163,8 @@ class Runtime:
     dynload : its folder of extension modules.
     site : the site-packages folder numpy is taken from.
     libpython : the builder's shared libpython.
+    fmi_version : the FMI version of the FMUs (2: pythonfmu, 3: pythonfmu3), whose
+        calls the tracer makes.
     """
 
     stdlib: Path = field(default_factory=lambda: Path(sysconfig.get_paths()["stdlib"]))
@@ -161,6 +174,7 @@ class Runtime:
     libpython: Path = field(default_factory=lambda: Path(
         sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("INSTSONAME")
                                                      or ""))
+    fmi_version: int = 2
     _modules: dict[str, str | None] = field(default_factory=dict, repr=False)
     _pyc_cache: dict[Path, bytes] = field(default_factory=dict, repr=False)
     _stripped: dict[Path, bytes] = field(default_factory=dict, repr=False)
@@ -172,7 +186,8 @@ class Runtime:
         its own runtime: so that any of them may come first, every FMU of one build
         gets the runtime of all of them, traced together before the first install.
         """
-        self._modules.update(traced_modules(resources, slaves, self.site))
+        self._modules.update(traced_modules(resources, slaves, self.site,
+                                            self.fmi_version))
 
     def install(self, fmu_dir: Path) -> Path:
         """Put the runtime into the resources of the unzipped FMU ``fmu_dir``, packed:
@@ -194,7 +209,8 @@ class Runtime:
         (home / LIB_DYNLOAD).mkdir(parents=True)
         resources = fmu_dir / "resources"
         slave = (resources / "slavemodule.txt").read_text().splitlines()[0].strip()
-        modules = dict(self._modules or traced_modules(resources, [slave], self.site))
+        modules = dict(self._modules
+                       or traced_modules(resources, [slave], self.site, self.fmi_version))
         for name in _STARTUP:
             modules.setdefault(name, str(self.stdlib / (name.replace(".", "/")
                                                         + ("/__init__.py" if "." not in name

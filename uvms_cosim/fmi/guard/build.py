@@ -197,10 +197,7 @@ def generate_header(component: Component, model_identifier: str, guid: str,
         f"#define GUARD_MODEL_IDENTIFIER {c_string(model_identifier)}",
         f"#define GUARD_GUID {c_string(guid)}",
         f"#define GUARD_FORWARD_LIBRARY {c_string(model_identifier + FORWARD_SUFFIX + '.so')}",
-        f"#define GUARD_STANDALONE {int(python.standalone)}",
         *python_defines(python),
-        f"#define GUARD_PRELOAD {c_string(python.preload)}",
-        f"#define GUARD_PACKED {c_string(python.packed)}",
         f"#define GUARD_CAN_GET_AND_SET_FMU_STATE {int(can_get_and_set_state)}",
         f"#define GUARD_CAN_SERIALIZE_FMU_STATE {int(can_serialize_state)}",
         f"#define GUARD_N_VARIABLES {len(component.variables)}",
@@ -225,6 +222,9 @@ def python_defines(python: PythonEnvironment) -> list[str]:
         f"#define GUARD_LIBPYTHON_PATH {c_string(str(python.libpython))}",
         f"#define GUARD_HOME_PATHS {', '.join(c_string(p) for p in python.home_paths)}",
         f"#define GUARD_STDLIB_PROBE {c_string(python.stdlib_probe)}",
+        f"#define GUARD_STANDALONE {int(python.standalone)}",
+        f"#define GUARD_PRELOAD {c_string(python.preload)}",
+        f"#define GUARD_PACKED {c_string(python.packed)}",
     ]
 
 

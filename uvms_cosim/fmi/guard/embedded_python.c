@@ -72,13 +72,20 @@ static void release_state_at_thread_end(void *state)
         release_state(state);
 }
 
+int embedded_python_symbol(void *library, const char *where, const char *name,
+                           void **pointer, char *error, size_t size)
+{
+    if ((*pointer = dlsym(library, name)))
+        return 0;
+    snprintf(error, size, "%s has no %s", where, name);
+    return -1;
+}
+
 static int resolve(void *library, const char *where, char *error, size_t size)
 {
 #define RESOLVE(name) \
-    if (!(*(void **)&py.name = dlsym(library, #name))) { \
-        snprintf(error, size, "%s has no %s", where, #name); \
-        return -1; \
-    }
+    if (embedded_python_symbol(library, where, #name, (void **)&py.name, error, size)) \
+        return -1;
     PYTHON_FUNCTIONS(RESOLVE)
 #undef RESOLVE
     return 0;
@@ -373,4 +380,101 @@ void embedded_python_detach(void)
         release_state(state);
     }
     thread_attached = 0;
+}
+
+/* ------------------------------------------------------------------------------------
+ * What a guard needs around the interpreter: where its FMU is, which interpreter its
+ * build describes, and pythonfmu's library.
+ * ---------------------------------------------------------------------------------- */
+
+static char binary_dir[PATH_MAX];
+
+__attribute__((constructor)) static void find_binary_dir(void)
+{
+    Dl_info info;
+    if (dladdr((void *)&find_binary_dir, &info) && info.dli_fname
+        && realpath(info.dli_fname, binary_dir)) {
+        char *slash = strrchr(binary_dir, '/');
+        if (slash)
+            *slash = '\0';
+    }
+}
+
+const char *embedded_python_binary_dir(void) { return binary_dir; }
+
+int embedded_python_start_build(const embedded_python_build *build, char *error,
+                                size_t size)
+{
+    char home[PATH_MAX + 64], library[PATH_MAX + 128], packed[PATH_MAX + 64] = "";
+    const char *chosen = getenv("UVMS_COSIM_PYTHONHOME");
+    if (chosen && *chosen)
+        snprintf(home, sizeof home, "%s", chosen);
+    else if (build->standalone) {
+        snprintf(home, sizeof home, "%s/../../resources/%s", binary_dir, build->home);
+        snprintf(packed, sizeof packed, "%s/../../resources/%s", binary_dir, build->packed);
+    }
+    else
+        snprintf(home, sizeof home, "%s", build->home);
+    if (build->standalone)
+        snprintf(library, sizeof library, "%s/%s", home, build->library);
+    else
+        snprintf(library, sizeof library, "%s", build->library);
+    const char *first = getenv("UVMS_COSIM_PYTHONPATH");
+    const embedded_python_setup setup = {
+        .library = library, .home = home, .stdlib_probe = build->stdlib_probe,
+        .home_paths = build->home_paths, .n_home_paths = build->n_home_paths,
+        .extra_paths = build->extra_paths, .first_paths = first ? first : "",
+        .version = build->version, .may_isolate = build->standalone,
+        .preload = build->preload, .packed = packed};
+    return embedded_python_start(&setup, error, size);
+}
+
+/* pythonfmu (0.7.0, and pythonfmu3) releases its interpreter state twice at process
+ * exit: once by the static destructor of its shared pointer (run by exit()), then
+ * again from its library destructor (run later by the dynamic loader) on the destroyed
+ * pointer, a double free that aborts the host at random. Releasing it through its own
+ * finalizePythonInterpreter() in an exit handler registered after pythonfmu's statics,
+ * so run before them, leaves both later releases a null pointer. */
+static void (*release_python_state)(void);
+
+static void release_python_state_at_exit(void)
+{
+    if (release_python_state)
+        release_python_state();
+}
+
+static pthread_mutex_t forward_lock = PTHREAD_MUTEX_INITIALIZER;
+static int forward_loaded;
+static char forward_error[PATH_MAX + 256];
+
+int embedded_python_load_forward(const char *file,
+                                 int (*resolve)(void *library, const char *path,
+                                                char *error, size_t size),
+                                 char *error, size_t size)
+{
+    pthread_mutex_lock(&forward_lock);
+    if (!forward_loaded && !forward_error[0]) {
+        char path[PATH_MAX + 64];
+        snprintf(path, sizeof path, "%s/%s", binary_dir, file);
+        void *lib = embedded_python_load(path, RTLD_NOW | RTLD_LOCAL);
+        if (!lib)
+            snprintf(forward_error, sizeof forward_error, "cannot load %s: %s", path,
+                     dlerror());
+        else if (!resolve(lib, path, forward_error, sizeof forward_error)) {
+            forward_loaded = 1;
+            *(void **)&release_python_state = dlsym(lib, "finalizePythonInterpreter");
+            Dl_info self;
+            /* The exit handler lives in this library: keep it mapped until exit even
+             * if the host unloads the FMU. */
+            if (release_python_state
+                && dladdr((void *)&release_python_state_at_exit, &self) && self.dli_fname
+                && dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE))
+                atexit(release_python_state_at_exit);
+        }
+    }
+    const int loaded = forward_loaded;
+    if (!loaded)
+        snprintf(error, size, "%s", forward_error);
+    pthread_mutex_unlock(&forward_lock);
+    return loaded;
 }

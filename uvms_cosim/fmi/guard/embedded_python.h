@@ -23,6 +23,55 @@ typedef struct {
                                  exist and an interpreter is started here, or "" */
 } embedded_python_setup;
 
+/* The interpreter a guard was built for, as its generated header says (the GUARD_*
+ * defines of guard/build.py's python_defines). */
+typedef struct {
+    const char *home;         /* absolute, or relative to the FMU's resources folder
+                                 when standalone */
+    const char *library;      /* absolute, or relative to home when standalone */
+    const char *stdlib_probe;
+    const char *const *home_paths;
+    size_t n_home_paths;
+    const char *extra_paths;
+    const char *version;
+    int standalone;           /* the runtime is the FMU's own, under resources/ */
+    const char *preload;
+    const char *packed;       /* relative to the resources folder, or "" */
+} embedded_python_build;
+
+/* The embedded_python_build of the generated header, for a guard that includes it. */
+#define EMBEDDED_PYTHON_BUILD(home_paths) { \
+    GUARD_PYTHONHOME, GUARD_LIBPYTHON_PATH, GUARD_STDLIB_PROBE, home_paths, \
+    sizeof home_paths / sizeof *home_paths, GUARD_PYTHONPATH, GUARD_PYTHON_VERSION, \
+    GUARD_STANDALONE, GUARD_PRELOAD, GUARD_PACKED}
+
+/* The folder of the library this file is compiled into (the FMU's binaries/<platform>
+ * folder), or "" when it cannot be found. */
+const char *embedded_python_binary_dir(void);
+
+/* embedded_python_start for what `build` describes: its home, or UVMS_COSIM_PYTHONHOME
+ * when set; UVMS_COSIM_PYTHONPATH searched first; a standalone runtime found beside
+ * this binary (binaries/<platform>/../../resources/), in a namespace of its own beside
+ * a host Python of another version. */
+int embedded_python_start_build(const embedded_python_build *build, char *error,
+                                size_t size);
+
+/* Loads pythonfmu's library `file` from this binary's folder, once, into the runtime's
+ * namespace, and calls `resolve` on it once (it looks up the functions the guard
+ * forwards to: returns 0, or -1 with one line in `error`). Never unloaded: unloading it makes
+ * pythonfmu finalize the interpreter it started, and numpy cannot be imported again
+ * into a re-initialised one. Returns 1, or 0 with one line in `error` (the same at
+ * every later call). */
+int embedded_python_load_forward(const char *file,
+                                 int (*resolve)(void *library, const char *path,
+                                                char *error, size_t size),
+                                 char *error, size_t size);
+
+/* dlsym of `name` in `library` into *pointer: 0, or -1 with "<where> has no <name>" in
+ * `error`. */
+int embedded_python_symbol(void *library, const char *where, const char *name,
+                           void **pointer, char *error, size_t size);
+
 /* Makes an interpreter available to this process, once; later calls return the first
  * outcome. Returns 0, or -1 with one line in `error` naming what was tried. Never
  * aborts the process: the runtime is checked before it starts, and its start-up

@@ -50,95 +50,19 @@ static struct {
 /* A call into pythonfmu's library, from a thread that has a Python thread state. */
 #define INNER(function) (embedded_python_attach(), forward.function)
 
-static char binary_dir[PATH_MAX];
-static char load_error[PATH_MAX + 256];
-static int forward_loaded;
-static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
-
-__attribute__((constructor)) static void guard_on_load(void)
-{
-    Dl_info info;
-    if (dladdr((void *)&guard_on_load, &info) && info.dli_fname
-        && realpath(info.dli_fname, binary_dir)) {
-        char *slash = strrchr(binary_dir, '/');
-        if (slash)
-            *slash = '\0';
-    }
-}
-
 /* The interpreter pythonfmu's library runs on: the host's, or one started from this
- * FMU's runtime (GUARD_STANDALONE: bundled under resources/) or the builder's Python.
- * UVMS_COSIM_PYTHONHOME replaces the home, UVMS_COSIM_PYTHONPATH is searched first. */
-static int start_python(char *error, size_t size)
-{
-    static const char *const home_paths[] = {GUARD_HOME_PATHS};
-    char home[PATH_MAX + 64], library[PATH_MAX + 128], packed[PATH_MAX + 64] = "";
-    const char *chosen = getenv("UVMS_COSIM_PYTHONHOME");
-    if (chosen && *chosen)
-        snprintf(home, sizeof home, "%s", chosen);
-    else if (GUARD_STANDALONE) {
-        snprintf(home, sizeof home, "%s/../../resources/%s", binary_dir, GUARD_PYTHONHOME);
-        snprintf(packed, sizeof packed, "%s/../../resources/%s", binary_dir, GUARD_PACKED);
-    }
-    else
-        snprintf(home, sizeof home, "%s", GUARD_PYTHONHOME);
-    if (GUARD_STANDALONE)
-        snprintf(library, sizeof library, "%s/%s", home, GUARD_LIBPYTHON_PATH);
-    else
-        snprintf(library, sizeof library, "%s", GUARD_LIBPYTHON_PATH);
-    const char *first = getenv("UVMS_COSIM_PYTHONPATH");
-    const embedded_python_setup setup = {
-        library, home, GUARD_STDLIB_PROBE, home_paths,
-        sizeof home_paths / sizeof *home_paths, GUARD_PYTHONPATH, first ? first : "",
-        GUARD_PYTHON_VERSION, GUARD_STANDALONE, GUARD_PRELOAD, packed};
-    return embedded_python_start(&setup, error, size);
-}
+ * FMU's runtime (GUARD_STANDALONE: bundled under resources/) or the builder's Python. */
+static const char *const HOME_PATHS[] = {GUARD_HOME_PATHS};
+static const embedded_python_build PYTHON = EMBEDDED_PYTHON_BUILD(HOME_PATHS);
 
-/* pythonfmu 0.7.0 releases its interpreter state twice at process exit: once by the
- * static destructor of its shared pointer (run by exit()), then again from its
- * library destructor (run later by the dynamic loader) on the destroyed pointer, a
- * double free that aborts the host at random. Releasing it through its own
- * finalizePythonInterpreter() in an exit handler registered after pythonfmu's
- * statics, so run before them, leaves both later releases a null pointer. */
-static void (*release_python_state)(void);
-
-static void release_python_state_at_exit(void)
+static int resolve_forward(void *lib, const char *path, char *error, size_t size)
 {
-    if (release_python_state)
-        release_python_state();
-}
-
-/* Loaded on first use, so that a failure can be told through the host's logger. Never
- * closed: unloading it makes pythonfmu finalize the interpreter it started, and numpy
- * cannot be imported again into a re-initialized interpreter. */
-static int load_forward(void)
-{
-    pthread_mutex_lock(&load_lock);
-    if (!forward_loaded && !load_error[0]) {
-        char path[PATH_MAX + 64];
-        snprintf(path, sizeof path, "%s/%s", binary_dir, GUARD_FORWARD_LIBRARY);
-        void *lib = embedded_python_load(path, RTLD_NOW | RTLD_LOCAL);
-        if (!lib) {
-            snprintf(load_error, sizeof load_error, "cannot load %s: %s", path, dlerror());
-        } else {
 #define GUARD_RESOLVE(ret, name, params) \
-            if (!load_error[0] && !(*(void **)&forward.name = dlsym(lib, #name))) \
-                snprintf(load_error, sizeof load_error, "%s has no %s", path, #name);
-            FMI2_COSIMULATION_FUNCTIONS(GUARD_RESOLVE)
+    if (embedded_python_symbol(lib, path, #name, (void **)&forward.name, error, size)) \
+        return -1;
+    FMI2_COSIMULATION_FUNCTIONS(GUARD_RESOLVE)
 #undef GUARD_RESOLVE
-            forward_loaded = !load_error[0];
-            *(void **)&release_python_state = dlsym(lib, "finalizePythonInterpreter");
-            Dl_info self;
-            /* The exit handler lives in this library: keep it mapped until exit even
-             * if the host unloads the FMU. */
-            if (forward_loaded && release_python_state
-                && dladdr((void *)&release_python_state_at_exit, &self) && self.dli_fname
-                && dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE))
-                atexit(release_python_state_at_exit);
-        }
-    }
-    pthread_mutex_unlock(&load_lock);
-    return forward_loaded;
+    return 0;
 }
 
 /* ------------------------------------------------------------------------------------
@@ -319,7 +243,7 @@ static char *resource_path(fmi2String location)
     char buffer[PATH_MAX + 32];
     const char *p = location;
     if (!p || !*p) {
-        snprintf(buffer, sizeof buffer, "%s/../../resources", binary_dir);
+        snprintf(buffer, sizeof buffer, "%s/../../resources", embedded_python_binary_dir());
         p = buffer;
     } else if (!strncmp(p, "file://localhost/", 17)) {
         p += 16;
@@ -407,14 +331,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         goto fail;
     }
     char python_error[2 * PATH_MAX + 512];
-    if (start_python(python_error, sizeof python_error)) {
+    if (embedded_python_start_build(&PYTHON, python_error, sizeof python_error)) {
         report(g, fmi2Error, "fmi2Instantiate: instance '%s': %s", g->name, python_error);
         goto fail;
     }
     report(g, fmi2OK, "fmi2Instantiate: instance '%s' runs on %s", g->name,
            embedded_python_origin());
-    if (!load_forward()) {
-        report(g, fmi2Error, "fmi2Instantiate: instance '%s': %s", g->name, load_error);
+    /* Loaded on first use, so that a failure can be told through the host's logger. */
+    if (!embedded_python_load_forward(GUARD_FORWARD_LIBRARY, resolve_forward, python_error,
+                                      sizeof python_error)) {
+        report(g, fmi2Error, "fmi2Instantiate: instance '%s': %s", g->name, python_error);
         goto fail;
     }
     g->to_forward = (fmi2CallbackFunctions){log_from_forward, functions->allocateMemory,

@@ -65,9 +65,9 @@ def generate_header3(component: Component, model_identifier: str, token: str,
 
 def compile_guard3(header: str, output: Path, python: PythonEnvironment,
                    compiler: str = "gcc") -> None:
-    """Compile ``guard3.c`` with the generated header into the shared library ``output``,
-    linked to the builder's libpython through an rpath (see
-    ``guard.build.compile_library``).
+    """Compile ``guard3.c`` with the generated header into the shared library ``output``
+    (linked to the builder's libpython through an rpath, or to none for a standalone
+    FMU's runtime: see ``guard.build.compile_library``).
     """
     sources = {"guard3.c": HERE / "guard3.c",
                **{name: HERE.parent / "guard" / name for name in EMBEDDED_PYTHON},
@@ -76,13 +76,15 @@ def compile_guard3(header: str, output: Path, python: PythonEnvironment,
                     compiler)
 
 
-def install(fmu_dir: Path, component: Component) -> None:
+def install(fmu_dir: Path, component: Component, *, standalone: bool = False) -> None:
     """Put the FMI 3.0 guard in front of pythonfmu3's binary in an unzipped FMU.
 
     ``binaries/x86_64-linux/<model>.so`` (pythonfmu3's) becomes
     ``<model>_pythonfmu3.so`` and the guard takes its name; the binaries of other
     platforms, which no guard covers, are removed. Installing again rebuilds the guard
-    and keeps the forwarded library.
+    and keeps the forwarded library. ``standalone`` compiles it for the runtime bundled
+    under ``resources/python`` (see `uvms_cosim.fmi.runtime`) instead of the builder's
+    Python, as for the FMI 2.0 guard.
 
     Raises
     ------
@@ -107,7 +109,7 @@ def install(fmu_dir: Path, component: Component) -> None:
     forwarded = binaries / f"{identifier}{FORWARD_SUFFIX3}.so"
     if not forwarded.exists() and not library.exists():
         raise FileNotFoundError(f"{library} does not exist")
-    python = PythonEnvironment.current()
+    python = PythonEnvironment.bundled() if standalone else PythonEnvironment.current()
     header = generate_header3(component, identifier, root.get("instantiationToken"), python,
                               categories)
     staged = binaries / f".{identifier}.guard.so"

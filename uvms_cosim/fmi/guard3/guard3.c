@@ -6,8 +6,8 @@
  * every Python exception as fmi3Fatal after releasing the instance's Python objects
  * (which any later call then reuses), and leaves libpython unresolved so that C hosts
  * cannot load it. This library is what the host loads as
- * binaries/x86_64-linux/<modelIdentifier>.so: it starts the builder's Python when the
- * host runs none (embedded_python.c), checks every call against the FMI 3.0
+ * binaries/x86_64-linux/<modelIdentifier>.so: it starts the builder's Python, or the
+ * runtime a standalone FMU carries, when the host runs none (embedded_python.c), checks every call against the FMI 3.0
  * co-simulation state machine and the variable table generated from the declarations
  * (guard3_model.h), answers violations with fmi3Error and a log message, and forwards
  * valid calls to pythonfmu3's library, renamed to GUARD_FORWARD_LIBRARY next to it.
@@ -75,77 +75,20 @@ static struct {
 /* A call into pythonfmu3's library, from a thread that has a Python thread state. */
 #define INNER(function) (embedded_python_attach(), forward.function)
 
-static char binary_dir[PATH_MAX];
-static char load_error[PATH_MAX + 256];
-static int forward_loaded;
-static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+/* The host's interpreter, or one started from this FMU's runtime (GUARD_STANDALONE:
+ * bundled under resources/) or the builder's Python. */
+static const char *const HOME_PATHS[] = {GUARD_HOME_PATHS};
+static const embedded_python_build PYTHON = EMBEDDED_PYTHON_BUILD(HOME_PATHS);
 
-__attribute__((constructor)) static void guard_on_load(void)
+static int resolve_forward(void *lib, const char *path, char *error, size_t size)
 {
-    Dl_info info;
-    if (dladdr((void *)&guard_on_load, &info) && info.dli_fname
-        && realpath(info.dli_fname, binary_dir)) {
-        char *slash = strrchr(binary_dir, '/');
-        if (slash)
-            *slash = '\0';
-    }
-}
-
-/* The host's interpreter, or the builder's Python started here.
- * UVMS_COSIM_PYTHONHOME replaces the home, UVMS_COSIM_PYTHONPATH is searched first. */
-static int start_python(char *error, size_t size)
-{
-    static const char *const home_paths[] = {GUARD_HOME_PATHS};
-    const char *home = getenv("UVMS_COSIM_PYTHONHOME");
-    const char *first = getenv("UVMS_COSIM_PYTHONPATH");
-    const embedded_python_setup setup = {
-        .library = GUARD_LIBPYTHON_PATH, .home = home && *home ? home : GUARD_PYTHONHOME,
-        .stdlib_probe = GUARD_STDLIB_PROBE, .home_paths = home_paths,
-        .n_home_paths = sizeof home_paths / sizeof *home_paths,
-        .extra_paths = GUARD_PYTHONPATH, .first_paths = first ? first : "",
-        .version = GUARD_PYTHON_VERSION, .may_isolate = 0, .preload = "", .packed = ""};
-    return embedded_python_start(&setup, error, size);
-}
-
-/* pythonfmu3 releases its interpreter state from a static destructor and again from
- * its library destructor; releasing it first through finalizePythonInterpreter() in
- * an exit handler leaves both later releases a null pointer. */
-static void (*release_python_state)(void);
-
-static void release_python_state_at_exit(void)
-{
-    if (release_python_state)
-        release_python_state();
-}
-
-/* Loaded on first use and never closed: unloading it makes pythonfmu3 finalize the
- * interpreter it started, and numpy cannot be imported again after that. */
-static int load_forward(void)
-{
-    pthread_mutex_lock(&load_lock);
-    if (!forward_loaded && !load_error[0]) {
-        char path[PATH_MAX + 64];
-        snprintf(path, sizeof path, "%s/%s", binary_dir, GUARD_FORWARD_LIBRARY);
-        void *lib = embedded_python_load(path, RTLD_NOW | RTLD_LOCAL);
-        if (!lib) {
-            snprintf(load_error, sizeof load_error, "cannot load %s: %s", path, dlerror());
-        } else {
 #define GUARD_RESOLVE(name) \
-            if (!load_error[0] && !(*(void **)&forward.name = dlsym(lib, "fmi3" #name))) \
-                snprintf(load_error, sizeof load_error, "%s has no fmi3%s", path, #name);
-            FORWARDED_FUNCTIONS(GUARD_RESOLVE)
+    if (embedded_python_symbol(lib, path, "fmi3" #name, (void **)&forward.name, error, \
+                               size)) \
+        return -1;
+    FORWARDED_FUNCTIONS(GUARD_RESOLVE)
 #undef GUARD_RESOLVE
-            forward_loaded = !load_error[0];
-            *(void **)&release_python_state = dlsym(lib, "finalizePythonInterpreter");
-            Dl_info self;
-            if (forward_loaded && release_python_state
-                && dladdr((void *)&release_python_state_at_exit, &self) && self.dli_fname
-                && dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE))
-                atexit(release_python_state_at_exit);
-        }
-    }
-    pthread_mutex_unlock(&load_lock);
-    return forward_loaded;
+    return 0;
 }
 
 /* ------------------------------------------------------------------------------------
@@ -310,10 +253,12 @@ fmi3Instance fmi3InstantiateCoSimulation(
         REFUSE("fmi3InstantiateCoSimulation: instance '%s': resourcePath is empty; "
                "expected the FMU's resources folder", name);
     char error[PATH_MAX + 512];
-    if (start_python(error, sizeof error) != 0)
+    if (embedded_python_start_build(&PYTHON, error, sizeof error) != 0)
         REFUSE("fmi3InstantiateCoSimulation: instance '%s': %s", name, error);
-    if (!load_forward())
-        REFUSE("fmi3InstantiateCoSimulation: instance '%s': %s", name, load_error);
+    /* Loaded on first use, so that a failure can be told through the host's logger. */
+    if (!embedded_python_load_forward(GUARD_FORWARD_LIBRARY, resolve_forward, error,
+                                      sizeof error))
+        REFUSE("fmi3InstantiateCoSimulation: instance '%s': %s", name, error);
 #undef REFUSE
     instance_t *g = calloc(1, sizeof *g);
     if (!g)
