@@ -70,6 +70,10 @@ def _vr(name: str, variable: str) -> int:
     return [a.name for a in fmi3_variables(COMPONENTS[name])].index(variable)
 
 
+def _size(name: str, variable: str) -> int:
+    return fmi3_variables(COMPONENTS[name])[_vr(name, variable)].dimension or 1
+
+
 def run_host3(host: Path, fmu_dir: Path, model: str, args: list[str],
               token: str | None = None) -> subprocess.CompletedProcess:
     library = fmu_dir / "binaries" / "x86_64-linux" / f"{model}.so"
@@ -84,13 +88,15 @@ def _rows(text: str) -> list[list[float]]:
 
 
 def _fmpy_rows(fmu_dir: Path, model: str, floats: dict[str, list[float]],
-               ints: dict[str, int], outputs: list[str], h: float, steps: int):
-    """The same run through fmpy's FMU3Slave, call by call."""
+               ints: dict[str, int], outputs: list[str], h: float, steps: int,
+               logging_on: bool = False):
+    """The same run through fmpy's FMU3Slave, call by call (``logging_on``: its log
+    printed on stdout)."""
     from fmpy.fmi3 import FMU3Slave
 
     slave = FMU3Slave(guid=_token(fmu_dir), unzipDirectory=str(fmu_dir),
                       modelIdentifier=model, instanceName="fmpy")
-    slave.instantiate()
+    slave.instantiate(loggingOn=logging_on)
     slave.enterInitializationMode(startTime=0.0)
     for name, values in floats.items():
         slave.setFloat64([_vr(model, name)], values)
@@ -101,7 +107,8 @@ def _fmpy_rows(fmu_dir: Path, model: str, floats: dict[str, list[float]],
     rows = []
     for n in range(steps + 1):
         t = n * h
-        rows.append([t, *slave.getFloat64(vrs, nValues=3 * len(vrs))])
+        rows.append([t, *slave.getFloat64(vrs, nValues=sum(_size(model, name)
+                                                            for name in outputs))])
         if n < steps:
             slave.doStep(t, (n + 1) * h - t)
     slave.terminate()
