@@ -59,15 +59,19 @@ def standalone(tmp_path_factory) -> dict[str, Path]:
     return unzipped
 
 
-@pytest.fixture(scope="module")
-def normal(fmus, tmp_path_factory) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("normal")
+def unzip_fmus(fmus: dict[str, Path], out: Path) -> dict[str, Path]:
+    """{name: folder under ``out`` holding FMU file ``fmus[name]`` unzipped}."""
     unzipped = {}
     for name, fmu in fmus.items():
         unzipped[name] = out / name
         with zipfile.ZipFile(fmu) as z:
             z.extractall(unzipped[name])
     return unzipped
+
+
+@pytest.fixture(scope="module")
+def normal(fmus, tmp_path_factory) -> dict[str, Path]:
+    return unzip_fmus(fmus, tmp_path_factory.mktemp("normal"))
 
 
 def compile_host(source: Path, out: Path) -> Path:

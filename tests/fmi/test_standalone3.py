@@ -19,6 +19,7 @@ from test_standalone import (
     newer_pythons,
     packed_copy,
     run_without_python,
+    unzip_fmus,
 )
 
 from uvms_cosim.fmi import runtime
@@ -32,27 +33,18 @@ H, STEPS = 1e-3, 300
 """The runs compared: 0.3 s at 1 ms."""
 
 
-def _unzip(fmus: dict[str, Path], out: Path) -> dict[str, Path]:
-    unzipped = {}
-    for name, fmu in fmus.items():
-        unzipped[name] = out / name
-        with zipfile.ZipFile(fmu) as z:
-            z.extractall(unzipped[name])
-    return unzipped
-
-
 @pytest.fixture(scope="module")
 def standalone3(standalone3_build, tmp_path_factory) -> dict[str, Path]:
     """The standalone FMI 3.0 FMUs of the session's ``uvms-cosim build``, unzipped."""
     done, out = standalone3_build
     assert done.returncode == 0, done.stderr
-    return _unzip({name: out / f"{name}.fmu" for name in COMPONENTS},
+    return unzip_fmus({name: out / f"{name}.fmu" for name in COMPONENTS},
                   tmp_path_factory.mktemp("standalone3"))
 
 
 @pytest.fixture(scope="module")
 def normal3(fmus3, tmp_path_factory) -> dict[str, Path]:
-    return _unzip(fmus3, tmp_path_factory.mktemp("normal3"))
+    return unzip_fmus(fmus3, tmp_path_factory.mktemp("normal3"))
 
 
 @pytest.fixture(scope="module")
