@@ -58,10 +58,10 @@ int embedded_python_start_build(const embedded_python_build *build, char *error,
 
 /* Loads pythonfmu's library `file` from this binary's folder, once, into the runtime's
  * namespace, and calls `resolve` on it once (it looks up the functions the guard
- * forwards to: returns 0, or -1 with one line in `error`). Never unloaded: unloading it makes
- * pythonfmu finalize the interpreter it started, and numpy cannot be imported again
- * into a re-initialised one. Returns 1, or 0 with one line in `error` (the same at
- * every later call). */
+ * forwards to: returns 0, or -1 with one line in `error`). Never unloaded: unloading
+ * it makes pythonfmu finalize the interpreter it started, and numpy cannot be imported
+ * again into a re-initialised one. Returns 1, or 0 with one line in `error` (the same
+ * at every later call). */
 int embedded_python_load_forward(const char *file,
                                  int (*resolve)(void *library, const char *path,
                                                 char *error, size_t size),

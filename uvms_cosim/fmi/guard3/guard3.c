@@ -7,10 +7,11 @@
  * (which any later call then reuses), and leaves libpython unresolved so that C hosts
  * cannot load it. This library is what the host loads as
  * binaries/x86_64-linux/<modelIdentifier>.so: it starts the builder's Python, or the
- * runtime a standalone FMU carries, when the host runs none (embedded_python.c), checks every call against the FMI 3.0
- * co-simulation state machine and the variable table generated from the declarations
- * (guard3_model.h), answers violations with fmi3Error and a log message, and forwards
- * valid calls to pythonfmu3's library, renamed to GUARD_FORWARD_LIBRARY next to it.
+ * runtime a standalone FMU carries, when the host runs none (embedded_python.c),
+ * checks every call against the FMI 3.0 co-simulation state machine and the variable
+ * table generated from the declarations (guard3_model.h), answers violations with
+ * fmi3Error and a log message, and forwards valid calls to pythonfmu3's library,
+ * renamed to GUARD_FORWARD_LIBRARY next to it.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
