@@ -169,9 +169,10 @@ def test_fmpy_of_the_build_python_shares_its_interpreter_and_unpacks_nothing(
 
 
 CTYPES_HOST3 = r"""
-import ctypes, json, sys
+import ctypes, json, os, sys, threading
 # LIBRARY TOKEN RESOURCES INPUTS OUTPUTS H STEPS: INPUTS is {vr: [values]}, OUTPUTS
 # [[vr, size]]; prints the rows "t, outputs" as one JSON list, the log on stderr.
+# HOP=1: each step (doStep, then the get of the outputs) on a new thread.
 library, token, resources, inputs, outputs, h, steps = sys.argv[1:]
 inputs, outputs, h, steps = json.loads(inputs), json.loads(outputs), float(h), int(steps)
 B, D, P = ctypes.c_bool, ctypes.c_double, ctypes.c_void_p
@@ -197,26 +198,40 @@ n = sum(size for _, size in outputs)
 values = (D * n)()
 flags, last = (B * 3)(), D()
 rows = []
-for k in range(steps + 1):
+def row(t):
+    status = fmu.fmi3GetFloat64(c, refs, ctypes.c_size_t(len(outputs)), values,
+                                ctypes.c_size_t(n))
+    rows.append([t, *values] if status == 0 else f"fmi3GetFloat64: {status}")
+def step(k):
     t = k * h
-    assert fmu.fmi3GetFloat64(c, refs, ctypes.c_size_t(len(outputs)), values,
-                              ctypes.c_size_t(n)) == 0
-    rows.append([t, *values])
-    if k < steps:
-        assert fmu.fmi3DoStep(c, t, (k + 1) * h - t, True, ctypes.byref(flags, 0),
-                              ctypes.byref(flags, 1), ctypes.byref(flags, 2),
-                              ctypes.byref(last)) == 0
+    status = fmu.fmi3DoStep(c, t, (k + 1) * h - t, True, ctypes.byref(flags, 0),
+                            ctypes.byref(flags, 1), ctypes.byref(flags, 2),
+                            ctypes.byref(last))
+    if status == 0:
+        row((k + 1) * h)
+    else:
+        rows.append(f"fmi3DoStep: {status}")
+row(0.0)
+for k in range(steps):
+    if os.environ.get("HOP"):
+        thread = threading.Thread(target=step, args=(k,))
+        thread.start()
+        thread.join()
+    else:
+        step(k)
 assert fmu.fmi3Terminate(c) == 0
 fmu.fmi3FreeInstance(c)
 print(json.dumps(rows))
 """
 
 
+@pytest.mark.parametrize("hop", [False, True], ids=["one-thread", "thread-per-step"])
 @pytest.mark.parametrize("python", newer_pythons()[:1], ids=lambda p: p.name)
 def test_python_host_of_another_version_runs_standalone3_fmus(standalone3, normal3,
-                                                              tmp_path, python):
+                                                              tmp_path, python, hop):
     """In a host of another Python version, the bundled runtime runs in a link-map
-    namespace of its own: the outputs of the normal build in fmpy, bit for bit."""
+    namespace of its own, from one host thread or a new one at each step: the outputs
+    of the normal build in fmpy, bit for bit."""
     fmu = packed_copy(standalone3["UvmsArm"], tmp_path / "UvmsArm")
     inputs = {_vr("UvmsArm", v): values for v, values in _inputs("UvmsArm").items()}
     outputs = [[_vr("UvmsArm", v), _size("UvmsArm", v)] for v in _outputs("UvmsArm")]
@@ -225,7 +240,7 @@ def test_python_host_of_another_version_runs_standalone3_fmus(standalone3, norma
                            _token(fmu), f"{fmu / 'resources'}/", json.dumps(inputs),
                            json.dumps(outputs), repr(H), str(STEPS)],
                           capture_output=True, text=True, timeout=300,
-                          env={"PATH": "/usr/bin:/bin"})
+                          env={"PATH": "/usr/bin:/bin", **({"HOP": "1"} if hop else {})})
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout) == fmpy_reference(normal3["UvmsArm"], "UvmsArm")
     version = subprocess.run([str(python), "-c", "import platform; "
@@ -241,6 +256,9 @@ def test_python_host_of_another_version_runs_standalone3_fmus(standalone3, norma
 
 def test_archive_holds_the_runtime_and_the_guard_links_no_libpython(standalone3,
                                                                      standalone3_build):
+    # One runtime for the whole build, so that any of its FMUs may start it first.
+    assert len({(fmu / "resources" / runtime.PACKED).read_bytes()
+                for fmu in standalone3.values()}) == 1
     for name, fmu in standalone3.items():
         with zipfile.ZipFile(standalone3_build[1] / f"{name}.fmu") as z:
             # Packed, and stored: a host unzipping the FMU does not inflate it.

@@ -178,6 +178,7 @@ class Runtime:
     _modules: dict[str, str | None] = field(default_factory=dict, repr=False)
     _pyc_cache: dict[Path, bytes] = field(default_factory=dict, repr=False)
     _stripped: dict[Path, bytes] = field(default_factory=dict, repr=False)
+    _packed: bytes | None = field(default=None, repr=False)
 
     def trace(self, resources: Path, slaves: Sequence[str]) -> None:
         """Bundle what the slave modules ``slaves`` of folder ``resources`` import.
@@ -188,6 +189,7 @@ class Runtime:
         """
         self._modules.update(traced_modules(resources, slaves, self.site,
                                             self.fmi_version))
+        self._packed = None
 
     def install(self, fmu_dir: Path) -> Path:
         """Put the runtime into the resources of the unzipped FMU ``fmu_dir``, packed:
@@ -196,10 +198,17 @@ class Runtime:
         Returns the archive (``resources/python-runtime.zip``).
         """
         fmu_dir = Path(fmu_dir)
+        packed = fmu_dir / "resources" / PACKED
+        if self._modules and self._packed is not None:
+            # Traced once for the whole build: every FMU's archive is the same bytes.
+            packed.write_bytes(self._packed)
+            self._write_licenses(fmu_dir / "documentation" / "licenses")
+            return packed
         home = self._write_home(fmu_dir)
-        packed = home.with_name(PACKED)
         _pack(home, packed)
         shutil.rmtree(home)
+        if self._modules:
+            self._packed = packed.read_bytes()
         return packed
 
     def _write_home(self, fmu_dir: Path) -> Path:
