@@ -211,14 +211,15 @@ def step(k):
         row((k + 1) * h)
     else:
         rows.append(f"fmi3DoStep: {status}")
+hop = bool(os.environ.get("HOP"))
 row(0.0)
 for k in range(steps):
-    if os.environ.get("HOP"):
-        thread = threading.Thread(target=step, args=(k,))
-        thread.start()
-        thread.join()
-    else:
+    thread = threading.Thread(target=step, args=(k,)) if hop else None
+    if thread is None:
         step(k)
+        continue
+    thread.start()
+    thread.join()  # one step at a time
 assert fmu.fmi3Terminate(c) == 0
 fmu.fmi3FreeInstance(c)
 print(json.dumps(rows))
