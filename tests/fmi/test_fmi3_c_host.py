@@ -47,15 +47,19 @@ def fmu3_dirs(fmus3, tmp_path_factory) -> dict[str, Path]:
     return folders
 
 
-@pytest.fixture(scope="module")
-def host3(tmp_path_factory) -> Path:
+def compile_host3(out: Path) -> Path:
+    """tests/c_host/host3.c compiled into the program ``out``."""
     from uvms_cosim.fmi.guard3.build import fmi3_header_dir
 
-    out = tmp_path_factory.mktemp("host3") / "host3"
     subprocess.run(["gcc", "-std=gnu11", "-O2", "-Wall", "-Wextra", "-Werror",
                     f"-I{fmi3_header_dir()}", str(HOST3_SOURCE), "-o", str(out), "-ldl",
                     "-lm", "-lpthread"], check=True, capture_output=True, text=True)
     return out
+
+
+@pytest.fixture(scope="module")
+def host3(tmp_path_factory) -> Path:
+    return compile_host3(tmp_path_factory.mktemp("host3") / "host3")
 
 
 def _token(fmu_dir: Path) -> str:
@@ -64,6 +68,10 @@ def _token(fmu_dir: Path) -> str:
 
 def _vr(name: str, variable: str) -> int:
     return [a.name for a in fmi3_variables(COMPONENTS[name])].index(variable)
+
+
+def _size(name: str, variable: str) -> int:
+    return fmi3_variables(COMPONENTS[name])[_vr(name, variable)].dimension or 1
 
 
 def run_host3(host: Path, fmu_dir: Path, model: str, args: list[str],
@@ -80,13 +88,15 @@ def _rows(text: str) -> list[list[float]]:
 
 
 def _fmpy_rows(fmu_dir: Path, model: str, floats: dict[str, list[float]],
-               ints: dict[str, int], outputs: list[str], h: float, steps: int):
-    """The same run through fmpy's FMU3Slave, call by call."""
+               ints: dict[str, int], outputs: list[str], h: float, steps: int,
+               logging_on: bool = False):
+    """The same run through fmpy's FMU3Slave, call by call (``logging_on``: its log
+    printed on stdout)."""
     from fmpy.fmi3 import FMU3Slave
 
     slave = FMU3Slave(guid=_token(fmu_dir), unzipDirectory=str(fmu_dir),
                       modelIdentifier=model, instanceName="fmpy")
-    slave.instantiate()
+    slave.instantiate(loggingOn=logging_on)
     slave.enterInitializationMode(startTime=0.0)
     for name, values in floats.items():
         slave.setFloat64([_vr(model, name)], values)
@@ -97,7 +107,8 @@ def _fmpy_rows(fmu_dir: Path, model: str, floats: dict[str, list[float]],
     rows = []
     for n in range(steps + 1):
         t = n * h
-        rows.append([t, *slave.getFloat64(vrs, nValues=3 * len(vrs))])
+        rows.append([t, *slave.getFloat64(vrs, nValues=sum(_size(model, name)
+                                                            for name in outputs))])
         if n < steps:
             slave.doStep(t, (n + 1) * h - t)
     slave.terminate()
