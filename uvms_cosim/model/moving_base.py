@@ -425,93 +425,158 @@ class MovingBaseArm:
 
     def bias(self, q, dq, base: BaseMotion, base_acceleration) -> tuple:
         """(joint torques (3 floats), base wrench (6 floats)) of :meth:`inverse_dynamics`
-        at ddq = 0.
+        at ddq = 0; :meth:`recursion` on the values of ``base``."""
+        return self.recursion(q, dq, [float(c) for c in base.twist],
+                              [float(c) for c in base_acceleration],
+                              [float(c) for c in base.gravity],
+                              [float(c) for c in base.current])
 
-        The same recursion written on floats (a step of the moving-base plant calls
-        it four times, and numpy's per-call cost dominates on 3-vectors); the tests
-        hold it to :meth:`inverse_dynamics`.
+    def recursion(self, q, dq, twist, acceleration, gravity, current) -> tuple:
+        """(joint torques (3 floats), base wrench (6 floats)) of :meth:`inverse_dynamics`
+        at ddq = 0, for frame 0's twist and acceleration (6 floats each) and the
+        gravity and current in frame-0 axes (3 floats each).
+
+        The same recursion written out on floats: a step of the moving-base plant
+        runs it five times, and numpy's per-call cost dominates on 3-vectors. Each
+        link's axis is a coordinate axis of its frame and its centre on that axis, so
+        the inertia products are written per component (:func:`_axial_times`); the
+        tests hold it to
+        :meth:`inverse_dynamics`.
         """
         if self._fast is None:
             self._fast = self._fast_constants()
-        v = tuple(float(c) for c in base.twist[:3])
-        w = tuple(float(c) for c in base.twist[3:])
-        av = tuple(float(c) for c in base_acceleration[:3])
-        aw = tuple(float(c) for c in base_acceleration[3:])
-        c0 = tuple(float(c) for c in base.current)
-        g0 = tuple(float(c) for c in base.gravity)
-        rot0 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-        forces = []
-        rots = []
-        for k, (rf, t, ax, m, com, ic, pl, ln, wet, kd, nodes) in enumerate(self._fast):
-            cq, sq = math.cos(float(q[k])), math.sin(float(q[k]))
-            rot = tuple((cq * r[0] + sq * r[1], -sq * r[0] + cq * r[1], r[2]) for r in rf)
-            rots.append(rot)
-            wq = float(dq[k])
-            # Into the link's axes: v' = R^T (v - t x w), w' = R^T w; then the joint.
-            v = _tmul(rot, _sub(v, _cross(t, w)))
-            w = _tmul(rot, w)
-            av = _tmul(rot, _sub(av, _cross(t, aw)))
-            aw = _tmul(rot, aw)
-            w = (w[0], w[1], w[2] + wq)
-            av = (av[0] + v[1] * wq, av[1] - v[0] * wq, av[2])
-            aw = (aw[0] + w[1] * wq, aw[1] - w[0] * wq, aw[2])
-            rot0 = _matmul(rot0, rot)
-            # Rigid body: I a + V x* I V.
-            f_lin, f_ang = _rigid_times(m, com, ic, av, aw)
-            h_lin, h_ang = _rigid_times(m, com, ic, v, w)
-            f_lin = _add(f_lin, _cross(w, h_lin))
-            f_ang = _add(f_ang, _add(_cross(v, h_lin), _cross(w, h_ang)))
-            if pl != 0.0 or kd != 0.0 or wet != 0.0:
-                current = _tmul(rot0, c0)
-                vr = _sub(v, current)
-                avr = _add(av, _cross(w, current))
-                if pl != 0.0:
-                    a_lin, a_ang = _slender_times(pl, ln, ax, avr, aw)
-                    h_lin, h_ang = _slender_times(pl, ln, ax, vr, w)
-                    f_lin = _add(f_lin, _add(a_lin, _cross(w, h_lin)))
-                    f_ang = _add(f_ang, _add(a_ang, _add(_cross(vr, h_lin),
-                                                         _cross(w, h_ang))))
-                if kd != 0.0:
-                    a = tuple(0.0 if j == ax else vr[j] for j in range(3))
-                    e = _UNIT[ax]
-                    b = _cross(w, e)
-                    j0, j1, j2 = speed_moments_floats(a, b, ln, nodes)
-                    f_lin = _add(f_lin, tuple(kd * (a[j] * j0 + b[j] * j1) for j in range(3)))
-                    f_ang = _add(f_ang, _cross(e, tuple(kd * (a[j] * j1 + b[j] * j2)
-                                                        for j in range(3))))
-                if wet != 0.0:
-                    weight = tuple(wet * c for c in _tmul(rot0, g0))
-                    f_lin = _sub(f_lin, weight)
-                    f_ang = _sub(f_ang, _cross(com, weight))
-            forces.append([f_lin, f_ang])
+        vx, vy, vz, wx, wy, wz = twist
+        avx, avy, avz, awx, awy, awz = acceleration
+        gx, gy, gz = gravity
+        cx, cy, cz = current
+        links = []
+        for k, (rf, t, ax, rigid, added, ln, wet, kd, nodes) in enumerate(self._fast):
+            f00, f01, f02, f10, f11, f12, f20, f21, f22 = rf
+            tx, ty, tz = t
+            cq, sq = math.cos(q[k]), math.sin(q[k])
+            # R = R_fix Rz(q); vectors go into link axes with R^T, after moving the
+            # reference point to the joint: v - t x w, a_v - t x a_w.
+            r00, r01 = cq * f00 + sq * f01, cq * f01 - sq * f00
+            r10, r11 = cq * f10 + sq * f11, cq * f11 - sq * f10
+            r20, r21 = cq * f20 + sq * f21, cq * f21 - sq * f20
+            r02, r12, r22 = f02, f12, f22
+            x, y, z = vx - (ty * wz - tz * wy), vy - (tz * wx - tx * wz), vz - (tx * wy - ty * wx)
+            vx, vy, vz = (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z,
+                          r02 * x + r12 * y + r22 * z)
+            x, y, z = (avx - (ty * awz - tz * awy), avy - (tz * awx - tx * awz),
+                       avz - (tx * awy - ty * awx))
+            avx, avy, avz = (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z,
+                             r02 * x + r12 * y + r22 * z)
+            wx, wy, wz = (r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz,
+                          r02 * wx + r12 * wy + r22 * wz)
+            awx, awy, awz = (r00 * awx + r10 * awy + r20 * awz,
+                             r01 * awx + r11 * awy + r21 * awz,
+                             r02 * awx + r12 * awy + r22 * awz)
+            gx, gy, gz = (r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz,
+                          r02 * gx + r12 * gy + r22 * gz)
+            cx, cy, cz = (r00 * cx + r10 * cy + r20 * cz, r01 * cx + r11 * cy + r21 * cz,
+                          r02 * cx + r12 * cy + r22 * cz)
+            # The joint: w += (0, 0, dq), a += V x (0, 0, 0, 0, 0, dq).
+            wq = dq[k]
+            wz += wq
+            avx, avy = avx + vy * wq, avy - vx * wq
+            awx, awy = awx + wy * wq, awy - wx * wq
+            # Rigid body: I A + V x* (I V).
+            fx, fy, fz, nx, ny, nz = _axial_times(ax, rigid, avx, avy, avz, awx, awy, awz)
+            hx, hy, hz, kx, ky, kz = _axial_times(ax, rigid, vx, vy, vz, wx, wy, wz)
+            fx += wy * hz - wz * hy
+            fy += wz * hx - wx * hz
+            fz += wx * hy - wy * hx
+            nx += vy * hz - vz * hy + wy * kz - wz * ky
+            ny += vz * hx - vx * hz + wz * kx - wx * kz
+            nz += vx * hy - vy * hx + wx * ky - wy * kx
+            # Relative to the water: V_r = V - (c, 0), A_r = A + (w x c, 0).
+            rx, ry, rz = vx - cx, vy - cy, vz - cz
+            if added is not None:
+                # Added mass: M_A A_r + V_r x* (M_A V_r).
+                px, py, pz, lx, ly, lz = _axial_times(
+                    ax, added, avx + wy * cz - wz * cy, avy + wz * cx - wx * cz,
+                    avz + wx * cy - wy * cx, awx, awy, awz)
+                hx, hy, hz, kx, ky, kz = _axial_times(ax, added, rx, ry, rz, wx, wy, wz)
+                fx += px + wy * hz - wz * hy
+                fy += py + wz * hx - wx * hz
+                fz += pz + wx * hy - wy * hx
+                nx += lx + ry * hz - rz * hy + wy * kz - wz * ky
+                ny += ly + rz * hx - rx * hz + wz * kx - wx * kz
+                nz += lz + rx * hy - ry * hx + wx * ky - wy * kx
+            if kd != 0.0:
+                # a: the normal part of the origin's velocity; b = w x e its growth per
+                # metre along the link.
+                if ax == 0:
+                    a, b = (0.0, ry, rz), (0.0, wz, -wy)
+                elif ax == 1:
+                    a, b = (rx, 0.0, rz), (-wz, 0.0, wx)
+                else:
+                    a, b = (rx, ry, 0.0), (wy, -wx, 0.0)
+                j0, j1, j2 = speed_moments_floats(a, b, ln, nodes)
+                fx += kd * (a[0] * j0 + b[0] * j1)
+                fy += kd * (a[1] * j0 + b[1] * j1)
+                fz += kd * (a[2] * j0 + b[2] * j1)
+                mx, my, mz = (kd * (a[0] * j1 + b[0] * j2), kd * (a[1] * j1 + b[1] * j2),
+                              kd * (a[2] * j1 + b[2] * j2))
+                # e x (mx, my, mz)
+                if ax == 0:
+                    ny, nz = ny - mz, nz + my
+                elif ax == 1:
+                    nx, nz = nx + mz, nz - mx
+                else:
+                    nx, ny = nx - my, ny + mx
+            if wet != 0.0:
+                # Wet weight at mid-link: the force and its moment about the origin.
+                bx, by, bz = wet * gx, wet * gy, wet * gz
+                fx, fy, fz = fx - bx, fy - by, fz - bz
+                arm = 0.5 * ln
+                if ax == 0:
+                    ny, nz = ny + arm * bz, nz - arm * by
+                elif ax == 1:
+                    nx, nz = nx - arm * bz, nz + arm * bx
+                else:
+                    nx, ny = nx + arm * by, ny - arm * bx
+            links.append((r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz,
+                          fx, fy, fz, nx, ny, nz))
+        # Backward: the joint torque is the moment about the joint's z; the parent
+        # gets X^T f = (R f, t x R f + R n).
         tau = [0.0, 0.0, 0.0]
+        ux = uy = uz = ox = oy = oz = 0.0
         for k in (2, 1, 0):
-            f_lin, f_ang = forces[k]
-            tau[k] = f_ang[2]
-            rot, t = rots[k], self._fast[k][1]
-            lin = _mul(rot, f_lin)
-            ang = _add(_cross(t, lin), _mul(rot, f_ang))
-            if k > 0:
-                parent = forces[k - 1]
-                parent[0] = _add(parent[0], lin)
-                parent[1] = _add(parent[1], ang)
-        return tuple(tau), (*lin, *ang)
+            (r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz,
+             fx, fy, fz, nx, ny, nz) = links[k]
+            fx, fy, fz = fx + ux, fy + uy, fz + uz
+            nx, ny, nz = nx + ox, ny + oy, nz + oz
+            tau[k] = nz
+            ux = r00 * fx + r01 * fy + r02 * fz
+            uy = r10 * fx + r11 * fy + r12 * fz
+            uz = r20 * fx + r21 * fy + r22 * fz
+            ox = ty * uz - tz * uy + r00 * nx + r01 * ny + r02 * nz
+            oy = tz * ux - tx * uz + r10 * nx + r11 * ny + r12 * nz
+            oz = tx * uy - ty * ux + r20 * nx + r21 * ny + r22 * nz
+        return tuple(tau), (ux, uy, uz, ox, oy, oz)
 
     def _fast_constants(self) -> list:
+        """Per link: R_fix (9 floats, row-major), t, the axis index, the rigid and the
+        added inertia in :func:`_axial_times` form (None without added mass), length,
+        wet mass, drag factor and quadrature nodes."""
         p = self.params
         out = []
         for k in range(3):
             r_fix, t_fix = self._placements[k]
             ax = int(np.argmax(self._axes[k]))
-            mi, li, ri = p.m[k], p.l[k], p.r[k]
-            inertia = [mi * (3.0 * ri * ri + li * li) / 12.0] * 3
-            inertia[ax] = mi * ri * ri / 2.0
+            mi, li, ri = float(p.m[k]), float(p.l[k]), float(p.r[k])
+            half = 0.5 * li
+            # Rotational inertia about the origin: about the centre plus m (l/2)^2 across.
+            normal = mi * (3.0 * ri * ri + li * li) / 12.0 + mi * half * half
+            rigid = (mi, mi, mi * half, mi * ri * ri / 2.0, normal)
             per_length = p.Ca * p.rho * math.pi * ri * ri if p.hydrodynamics else 0.0
-            out.append((tuple(tuple(float(c) for c in row) for row in r_fix),
-                        tuple(float(c) for c in t_fix), ax, float(mi),
-                        tuple(float(c) for c in self._com[k]), tuple(inertia),
-                        float(per_length), float(li), float(self._wet[k]), float(self._kd[k]),
-                        self._nodes[k]))
+            added = ((0.0, per_length * li, 0.5 * per_length * li * li, 0.0,
+                      per_length * li ** 3 / 3.0) if per_length != 0.0 else None)
+            out.append((tuple(float(c) for c in np.asarray(r_fix).ravel()),
+                        tuple(float(c) for c in t_fix), ax, rigid, added, li,
+                        float(self._wet[k]), float(self._kd[k]), self._nodes[k]))
         return out
 
 
@@ -554,64 +619,28 @@ def _cross(a, b) -> tuple:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def _add(a, b) -> tuple:
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+def _axial_times(ax: int, inertia: tuple, lx: float, ly: float, lz: float,
+                 ox: float, oy: float, oz: float) -> tuple:
+    """A spatial inertia about a link's origin times a motion (l, o), (6 floats).
+
+    The inertia is that of a body symmetric about the coordinate axis ``ax`` with its
+    centre on it: ``inertia`` = (mass along the axis, mass across it, coupling c,
+    rotational inertia about the axis, across it), all about the origin. That is
+    the rigid link (masses m, c = m l/2) and the slender added mass (no axial mass,
+    c = per-length l^2/2), whose matrices are [[m_a e e^T + m_n N, -c S(e)],
+    [c S(e), i_a e e^T + i_n N]], N = 1 - e e^T.
+    """
+    m_a, m_n, c, i_a, i_n = inertia
+    if ax == 0:
+        return (m_a * lx, m_n * ly + c * oz, m_n * lz - c * oy,
+                i_a * ox, i_n * oy - c * lz, i_n * oz + c * ly)
+    if ax == 1:
+        return (m_n * lx - c * oz, m_a * ly, m_n * lz + c * ox,
+                i_n * ox + c * lz, i_a * oy, i_n * oz - c * lx)
+    return (m_n * lx + c * oy, m_n * ly - c * ox, m_a * lz,
+            i_n * ox - c * ly, i_n * oy + c * lx, i_a * oz)
 
 
-def _sub(a, b) -> tuple:
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-def _mul(r, v) -> tuple:
-    """R v for a row-major 3x3 tuple."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r
-    x, y, z = v
-    return (r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z,
-            r20 * x + r21 * y + r22 * z)
-
-
-def _tmul(r, v) -> tuple:
-    """R^T v for a row-major 3x3 tuple."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r
-    x, y, z = v
-    return (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z,
-            r02 * x + r12 * y + r22 * z)
-
-
-def _matmul(a, b) -> tuple:
-    bt = tuple(zip(*b))
-    return tuple(tuple(row[0] * col[0] + row[1] * col[1] + row[2] * col[2] for col in bt)
-                 for row in a)
-
-
-def _rigid_times(m: float, c, ic, lin, ang) -> tuple:
-    """The rigid spatial inertia (mass m, centre c, diagonal inertia ic about it) times
-    a motion (lin, ang): (m (lin - c x ang), m c x lin + Ic ang - m c x (c x ang))."""
-    cw = _cross(c, ang)
-    ccw = _cross(c, cw)
-    cv = _cross(c, lin)
-    return ((m * (lin[0] - cw[0]), m * (lin[1] - cw[1]), m * (lin[2] - cw[2])),
-            (m * (cv[0] - ccw[0]) + ic[0] * ang[0], m * (cv[1] - ccw[1]) + ic[1] * ang[1],
-             m * (cv[2] - ccw[2]) + ic[2] * ang[2]))
-
-
-def _slender_times(pl: float, ln: float, ax: int, lin, ang) -> tuple:
-    """:func:`slender_added_mass` (axis the coordinate axis ``ax``) times a motion:
-    pl (l N lin - l^2/2 e x ang, l^2/2 e x lin + l^3/3 N ang), N the normal projector."""
-    e = _UNIT[ax]
-    ew, ev = _cross(e, ang), _cross(e, lin)
-    a = pl * ln
-    half, third = 0.5 * a * ln, a * ln * ln / 3.0
-    out_lin = [a * lin[0] - half * ew[0], a * lin[1] - half * ew[1], a * lin[2] - half * ew[2]]
-    out_ang = [half * ev[0] + third * ang[0], half * ev[1] + third * ang[1],
-               half * ev[2] + third * ang[2]]
-    # No axial added mass: the projector N drops the axis component.
-    out_lin[ax] -= a * lin[ax]
-    out_ang[ax] -= third * ang[ax]
-    return tuple(out_lin), tuple(out_ang)
-
-
-_UNIT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 _ZERO6 = (0.0,) * 6
 
 
