@@ -154,16 +154,49 @@ class Mount:
         self.rotation = rpy_to_rotation(p.rpy)
         self.transform = motion_transform(self.rotation, self.position)
         """X: twist_0 = X nu, and a frame-0 wrench is X^T times it at the body origin."""
+        self._rotation = tuple(float(c) for c in self.rotation.ravel())
+        self._position = tuple(float(c) for c in self.position)
 
     def base_motion(self, quat: FloatArray, nu: FloatArray, gravity: float,
                     current: FloatArray) -> BaseMotion:
         """Frame 0's twist and the world's gravity and current in frame-0 axes."""
-        r0 = quaternion_to_rotation(quat) @ self.rotation
-        return BaseMotion(
-            twist=self.transform @ np.asarray(nu, dtype=float),
-            gravity=r0.T @ np.array([0.0, 0.0, -gravity]),
-            current=r0.T @ np.asarray(current, dtype=float),
-        )
+        twist, down, flow = self.motion_floats([float(c) for c in quat],
+                                               [float(c) for c in nu], float(gravity),
+                                               [float(c) for c in current])
+        return BaseMotion(twist=np.array(twist), gravity=np.array(down),
+                          current=np.array(flow))
+
+    def to_frame0(self, motion) -> tuple:
+        """X m for a motion vector of the body (6 floats): (R^T (v - p x w), R^T w)."""
+        vx, vy, vz, wx, wy, wz = motion
+        px, py, pz = self._position
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._rotation
+        x, y, z = vx - (py * wz - pz * wy), vy - (pz * wx - px * wz), vz - (px * wy - py * wx)
+        return (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z,
+                r02 * x + r12 * y + r22 * z, r00 * wx + r10 * wy + r20 * wz,
+                r01 * wx + r11 * wy + r21 * wz, r02 * wx + r12 * wy + r22 * wz)
+
+    def motion_floats(self, quat, nu, gravity: float, current) -> tuple:
+        """:meth:`base_motion` on floats: (twist (6), gravity (3), current (3)) in
+        frame-0 axes for the vehicle's quaternion (4 floats) and nu (6 floats), the
+        magnitude of gravity and the world's current (3 floats)."""
+        w, x, y, z = quat
+        cx, cy, cz = current
+        # R(q)^T c and the world's -z in body axes (R(q)^T (0, 0, -1): its third row).
+        bx = (1.0 - 2.0 * (y * y + z * z)) * cx + 2.0 * (x * y + w * z) * cy \
+            + 2.0 * (x * z - w * y) * cz
+        by = 2.0 * (x * y - w * z) * cx + (1.0 - 2.0 * (x * x + z * z)) * cy \
+            + 2.0 * (y * z + w * x) * cz
+        bz = 2.0 * (x * z + w * y) * cx + 2.0 * (y * z - w * x) * cy \
+            + (1.0 - 2.0 * (x * x + y * y)) * cz
+        gx, gy = -2.0 * gravity * (x * z - w * y), -2.0 * gravity * (y * z + w * x)
+        gz = -gravity * (1.0 - 2.0 * (x * x + y * y))
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._rotation
+        return (self.to_frame0(nu),
+                (r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz,
+                 r02 * gx + r12 * gy + r22 * gz),
+                (r00 * bx + r10 * by + r20 * bz, r01 * bx + r11 * by + r21 * bz,
+                 r02 * bx + r12 * by + r22 * bz))
 
     def world_pose(self, x_vehicle: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(rotation, origin) of frame 0 in the world for a vehicle state."""

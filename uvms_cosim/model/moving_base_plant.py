@@ -30,11 +30,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from .arm import ArmModel
-from .divergence import DivergenceError
+from .divergence import DivergenceError, all_finite, first_non_finite
 from .moving_base import Mount, MountDynamics, MovingBaseArm
 from .parameters import MountParameters, PlantParameters
 from .plant import STATE_NAMES
-from .spatial import FloatArray, pack_symmetric, quaternion_rate, quaternion_to_rotation
+from .spatial import FloatArray, pack_symmetric, quaternion_to_rotation
 
 
 class MovingBasePlant:
@@ -61,12 +61,15 @@ class MovingBasePlant:
             raise ValueError(f"plant.current must be 3 finite values, got {tuple(current)}")
         mp = p.motor
         self._km, self._b = np.array(mp.Km), np.array(p.arm.b)
-        self._r, self._k, self._l = np.array(mp.R), np.array(mp.K), np.array(mp.L)
+        self._motor = tuple(tuple(float(v) for v in values)
+                            for values in (mp.Km, p.arm.b, mp.R, mp.K, mp.L))
+        self._gravity = float(p.arm.gravity)
+        self._current = tuple(float(v) for v in self.current)
         self.time = 0.0
         self.x: list[float] = []
-        self.base: FloatArray | None = None
+        self.base: list[float] | None = None
         self._cache: tuple | None = None
-        self._previous: tuple[float, FloatArray] | None = None
+        self._previous: tuple[float, list[float]] | None = None
         self._ee: tuple[list[float], FloatArray] | None = None
         self.reset()
 
@@ -91,20 +94,31 @@ class MovingBasePlant:
 
     def derivative(self, z: FloatArray, u: FloatArray, nu_dot: FloatArray) -> FloatArray:
         """d/dt of z = (q, dq, I, quaternion, nu), (19,), for the vehicle's nu_dot."""
-        x, base = z[:9], z[9:]
-        motion = self.mount.base_motion(base[:4], base[4:], self.arm.params.gravity,
-                                        self.current)
-        q = x[0:3]
-        b1, b2, b3 = self.arm.bias_torques(q, x[3:6], motion, self.mount.transform @ nu_dot)
-        t1, t2, t3 = self.joint_torques(x)
-        r1, r2, r3 = t1 - b1, t2 - b2, t3 - b3
+        return np.array(self._rates([float(v) for v in z], [float(v) for v in u],
+                                    [float(v) for v in nu_dot]))
+
+    def _rates(self, z: list[float], u, nu_dot) -> list[float]:
+        # On floats: the plant's RK4 runs this four times per step.
+        q1, q2, q3, w1, w2, w3, i1, i2, i3, qw, qx, qy, qz = z[:13]
+        nu = z[13:19]
+        mount = self.mount
+        twist, gravity, current = mount.motion_floats((qw, qx, qy, qz), nu, self._gravity,
+                                                      self._current)
+        (b1, b2, b3), _ = self.arm.recursion((q1, q2, q3), (w1, w2, w3), twist,
+                                             mount.to_frame0(nu_dot), gravity, current)
+        (km1, km2, km3), (f1, f2, f3), (r1_, r2_, r3_), (k1, k2, k3), (l1, l2, l3) = self._motor
+        r1, r2, r3 = km1 * i1 - f1 * w1 - b1, km2 * i2 - f2 * w2 - b2, km3 * i3 - f3 * w3 - b3
         # H(q) is the fixed base's (the base's motion enters the bias only): its closed
         # form, block diagonal, solved by hand.
-        (m11, _, _), (_, m22, m23), (_, _, m33) = self._joint_inertia.mass_matrix(q)
+        m11, m22, m23, m33 = self._joint_inertia._configuration_terms(q2, q3)[3:7]
         det = m22 * m33 - m23 * m23
-        ddq = np.array([r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det])
-        di = (u - self._r * x[6:9] - self._k * x[3:6]) / self._l
-        return np.concatenate([x[3:6], ddq, di, quaternion_rate(base[:4], base[7:]), nu_dot])
+        p, q, r = nu[3:6]
+        return [w1, w2, w3, r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det,
+                (u[0] - r1_ * i1 - k1 * w1) / l1, (u[1] - r2_ * i2 - k2 * w2) / l2,
+                (u[2] - r3_ * i3 - k3 * w3) / l3,
+                0.5 * (-qx * p - qy * q - qz * r), 0.5 * (qw * p + qy * r - qz * q),
+                0.5 * (qw * q + qz * p - qx * r), 0.5 * (qw * r + qx * q - qy * p),
+                *nu_dot]
 
     def step(self, t: float, h: float, u_e: Sequence[float], quaternion: Sequence[float],
              nu: Sequence[float], nu_dot: Sequence[float]) -> None:
@@ -119,33 +133,40 @@ class MovingBasePlant:
         """
         if not h > 0.0:
             raise ValueError(f"step size must be > 0, got {h}")
-        u = np.asarray(u_e, dtype=float)
-        acc = np.asarray(nu_dot, dtype=float)
-        slope = np.zeros(6)
+        u = [float(v) for v in u_e]
+        acc = [float(v) for v in nu_dot]
+        slope = [0.0] * 6
         if self._previous is not None and self._previous[0] < t:
-            slope = (acc - self._previous[1]) / (t - self._previous[0])
-        z = np.concatenate([self.x, _unit(quaternion), np.asarray(nu, dtype=float)])
+            t0, acc0 = self._previous
+            slope = [(a - b) / (t - t0) for a, b in zip(acc, acc0)]
+        z = [*self.x, *(float(v) for v in _unit(quaternion)), *(float(v) for v in nu)]
         n = max(1, math.ceil(h / self.params.max_step - 1e-9))
         hs = h / n
-        f = self.derivative
+        hh, h6 = 0.5 * hs, hs / 6.0
+        f = self._rates
         try:
             for j in range(n):
                 s = j * hs
-                k1 = f(z, u, acc + slope * s)
-                k2 = f(z + 0.5 * hs * k1, u, acc + slope * (s + 0.5 * hs))
-                k3 = f(z + 0.5 * hs * k2, u, acc + slope * (s + 0.5 * hs))
-                k4 = f(z + hs * k3, u, acc + slope * (s + hs))
-                z = z + (hs / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-                z[9:13] /= np.linalg.norm(z[9:13])
-        except (ValueError, OverflowError, np.linalg.LinAlgError) as exc:
+                start = [a + b * s for a, b in zip(acc, slope)]
+                mid = [a + b * (s + hh) for a, b in zip(acc, slope)]
+                end = [a + b * (s + hs) for a, b in zip(acc, slope)]
+                k1 = f(z, u, start)
+                k2 = f([a + hh * b for a, b in zip(z, k1)], u, mid)
+                k3 = f([a + hh * b for a, b in zip(z, k2)], u, mid)
+                k4 = f([a + hs * b for a, b in zip(z, k3)], u, end)
+                z = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(z, k1, k2, k3, k4)]
+                qw, qx, qy, qz = z[9:13]
+                norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+                z[9:13] = qw / norm, qx / norm, qy / norm, qz / norm
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:
             raise DivergenceError(f"the arm's state stopped being finite during the step "
                                   f"({exc}): the coupled system diverged") from exc
-        if not np.all(np.isfinite(z)):
-            bad = STATE_NAMES[int(np.argmin(np.isfinite(z[:9])))] if not np.all(
-                np.isfinite(z[:9])) else "the base copy"
+        if not all_finite(z):
+            bad = (first_non_finite(STATE_NAMES, z[:9]) if not all_finite(z[:9])
+                   else "the base copy")
             raise DivergenceError(f"the arm's state is not finite after the step ({bad}): "
                                   "the coupled system diverged")
-        self.x = [float(v) for v in z[:9]]
+        self.x = z[:9]
         self.base = z[9:]
         self.time = t + h
         self._cache = None
@@ -155,7 +176,7 @@ class MovingBasePlant:
     def _base_now(self, quaternion: Sequence[float], nu: Sequence[float]) -> FloatArray:
         if self.base is not None:
             return self.base
-        return np.concatenate([_unit(quaternion), np.asarray(nu, dtype=float)])
+        return [*(float(v) for v in _unit(quaternion)), *(float(v) for v in nu)]
 
     def mount_dynamics(self, quaternion: Sequence[float], nu: Sequence[float]
                        ) -> MountDynamics:
@@ -213,8 +234,8 @@ class MovingBasePlant:
             raise ValueError(f"moving-base plant state must have 29 values, got {len(state)}")
         self.time = float(state[0])
         self.x = [float(v) for v in state[1:10]]
-        self.base = np.array(state[11:21], dtype=float) if state[10] else None
-        self._previous = ((float(state[22]), np.array(state[23:29], dtype=float))
+        self.base = [float(v) for v in state[11:21]] if state[10] else None
+        self._previous = ((float(state[22]), [float(v) for v in state[23:29]])
                           if state[21] else None)
         self._cache = None
 
