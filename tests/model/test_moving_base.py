@@ -595,3 +595,21 @@ def test_float_speed_moments_take_the_same_branches():
         np.testing.assert_allclose(speed_moments_floats(a, b, 1.0, nodes),
                                    speed_moments(np.array(a), np.array(b), 1.0, nodes),
                                    rtol=1e-14, atol=1e-16)
+
+
+@pytest.mark.parametrize("hydrodynamics", [True, False])
+def test_float_mount_inertia_is_the_system_mass_matrix(hydrodynamics):
+    """MovingBaseArm.mount_inertia_terms (the mount interface's hot path, on floats)
+    gives the blocks of system_mass_matrix at random configurations."""
+    rng = np.random.default_rng(RNG_SEED + 11)
+    for ap in (ArmParameters(hydrodynamics=hydrodynamics),
+               ArmParameters(**SMALL_ARM, hydrodynamics=hydrodynamics)):
+        arm = MovingBaseArm(ap)
+        for _ in range(60):
+            q = rng.uniform(-math.pi, math.pi, 3)
+            full = arm.system_mass_matrix(q)
+            h_aa, columns, h_qq = arm.mount_inertia_terms(q.tolist())
+            scale = np.abs(full).max()
+            assert np.abs(np.array(h_aa) - full[:6, :6]).max() <= 1e-12 * scale
+            assert np.abs(np.array(columns).T - full[:6, 6:]).max() <= 1e-12 * scale
+            assert np.abs(np.array(h_qq) - full[6:, 6:]).max() <= 1e-12 * scale

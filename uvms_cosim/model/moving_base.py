@@ -378,20 +378,113 @@ class MovingBaseArm:
         (tau_b, F_b) the inverse dynamics at ddq = 0, A0 = 0:
         ddq = H^-1 (tau - tau_b) - H^-1 H_aq^T A0, and F0 = Lambda A0 + b with
         Lambda = H_aa - H_aq H^-1 H_aq^T, b = F_b + H_aq H^-1 (tau - tau_b).
+        Written on floats (:meth:`mount_inertia_terms`): the plant needs it at every
+        communication point.
         """
-        full = self.system_mass_matrix(q)
-        h_aa, h_aq, h_qq = full[:6, :6], full[:6, 6:], full[6:, 6:]
-        bias_tau, bias_wrench = (np.array(v) for v in self.bias(q, dq, base, _ZERO6))
-        rhs = np.column_stack([h_aq.T, np.asarray(tau, dtype=float) - bias_tau])
-        solved = np.linalg.solve(h_qq, rhs)
-        coupling, free = solved[:, :6], solved[:, 6]
-        lam = h_aa - h_aq @ coupling
-        return MountDynamics(
-            inertia=0.5 * (lam + lam.T),
-            bias=bias_wrench + h_aq @ free,
-            free_acceleration=free,
-            coupling=coupling,
-        )
+        q = [float(v) for v in q]
+        (t1, t2, t3), wrench = self.bias(q, dq, base, _ZERO6)
+        h_aa, columns, ((a, b, c), (_, d, e), (_, _, f)) = self.mount_inertia_terms(q)
+        # H^-1 by cofactors (symmetric positive definite, 3 x 3).
+        c11, c12, c13 = d * f - e * e, c * e - b * f, b * e - c * d
+        c22, c23, c33 = a * f - c * c, b * c - a * e, a * d - b * b
+        det = a * c11 + b * c12 + c * c13
+        inverse = ((c11 / det, c12 / det, c13 / det), (c12 / det, c22 / det, c23 / det),
+                   (c13 / det, c23 / det, c33 / det))
+        r1, r2, r3 = float(tau[0]) - t1, float(tau[1]) - t2, float(tau[2]) - t3
+        free = [x * r1 + y * r2 + z * r3 for x, y, z in inverse]
+        s1, s2, s3 = columns
+        # coupling = H^-1 H_aq^T (3 rows of 6); Lambda = H_aa - H_aq coupling.
+        coupling = [[x * p + y * q_ + z * w for p, q_, w in zip(s1, s2, s3)]
+                    for x, y, z in inverse]
+        k1, k2, k3 = coupling
+        lam = np.array([[h_aa[i][j] - (s1[i] * k1[j] + s2[i] * k2[j] + s3[i] * k3[j])
+                         for j in range(6)] for i in range(6)])
+        bias = [w + x * free[0] + y * free[1] + z * free[2]
+                for w, x, y, z in zip(wrench, s1, s2, s3)]
+        return MountDynamics(inertia=0.5 * (lam + lam.T), bias=np.array(bias),
+                             free_acceleration=np.array(free), coupling=np.array(coupling))
+
+    def mount_inertia_terms(self, q) -> tuple:
+        """The blocks of :meth:`system_mass_matrix` on floats: (H_aa as 6 rows of 6,
+        the 3 columns of H_aq (6 floats each), H_qq as 3 rows of 3).
+
+        Each link's inertia (rigid plus added) about its origin is of the axial form
+        of :func:`_axial_times`; moved to frame 0, with its axis u and origin o in
+        frame-0 coordinates, a = o x u and d = m_a - m_n, its blocks are
+        [[m_n 1 + d u u^T, B], [B^T, C]] with B = -c S(u) - m_n S(o) + d u a^T and
+        C = i_n 1 + (i_a - i_n) u u^T - c (u o^T + o u^T) + (2 c o.u + m_n |o|^2) 1
+        - m_n o o^T + d a a^T. H_aq's column j is the inertia of links j..3 times
+        joint j's twist (o_j x z_j, z_j); H_qq[i][j] = twist_i . column_j for i <= j.
+        """
+        if self._fast is None:
+            self._fast = self._fast_constants()
+        r = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        ox = oy = oz = 0.0
+        links = []
+        for k in (0, 1, 2):
+            rf, (tx, ty, tz), ax, rigid, added, *_ = self._fast[k]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+            ox, oy, oz = (ox + r00 * tx + r01 * ty + r02 * tz, oy + r10 * tx + r11 * ty + r12 * tz,
+                          oz + r20 * tx + r21 * ty + r22 * tz)
+            f00, f01, f02, f10, f11, f12, f20, f21, f22 = rf
+            # R = R_parent R_fix Rz(q)
+            p00 = r00 * f00 + r01 * f10 + r02 * f20
+            p01 = r00 * f01 + r01 * f11 + r02 * f21
+            p10 = r10 * f00 + r11 * f10 + r12 * f20
+            p11 = r10 * f01 + r11 * f11 + r12 * f21
+            p20 = r20 * f00 + r21 * f10 + r22 * f20
+            p21 = r20 * f01 + r21 * f11 + r22 * f21
+            cq, sq = math.cos(q[k]), math.sin(q[k])
+            r = (cq * p00 + sq * p01, cq * p01 - sq * p00, r00 * f02 + r01 * f12 + r02 * f22,
+                 cq * p10 + sq * p11, cq * p11 - sq * p10, r10 * f02 + r11 * f12 + r12 * f22,
+                 cq * p20 + sq * p21, cq * p21 - sq * p20, r20 * f02 + r21 * f12 + r22 * f22)
+            ux, uy, uz = r[ax], r[3 + ax], r[6 + ax]
+            zx, zy, zz = r[2], r[5], r[8]
+            m_a, m_n, c, i_a, i_n = (rigid if added is None
+                                     else tuple(x + y for x, y in zip(rigid, added)))
+            d, di = m_a - m_n, i_a - i_n
+            ax_, ay_, az_ = oy * uz - oz * uy, oz * ux - ox * uz, ox * uy - oy * ux
+            diag = i_n + 2.0 * c * (ox * ux + oy * uy + oz * uz) + m_n * (ox * ox + oy * oy
+                                                                         + oz * oz)
+            cux, cuy, cuz = c * ux, c * uy, c * uz
+            mox, moy, moz = m_n * ox, m_n * oy, m_n * oz
+            dux, duy, duz = d * ux, d * uy, d * uz
+            dax, day, daz = d * ax_, d * ay_, d * az_
+            # Upper triangle of A (6), B row by row (9), upper triangle of C (6).
+            links.append((
+                m_n + dux * ux, dux * uy, dux * uz, m_n + duy * uy, duy * uz, m_n + duz * uz,
+                dux * ax_, cuz + moz + dux * ay_, -cuy - moy + dux * az_,
+                -cuz - moz + duy * ax_, duy * ay_, cux + mox + duy * az_,
+                cuy + moy + duz * ax_, -cux - mox + duz * ay_, duz * az_,
+                diag + di * ux * ux - 2.0 * cux * ox - mox * ox + dax * ax_,
+                di * ux * uy - cux * oy - cuy * ox - mox * oy + dax * ay_,
+                di * ux * uz - cux * oz - cuz * ox - mox * oz + dax * az_,
+                diag + di * uy * uy - 2.0 * cuy * oy - moy * oy + day * ay_,
+                di * uy * uz - cuy * oz - cuz * oy - moy * oz + day * az_,
+                diag + di * uz * uz - 2.0 * cuz * oz - moz * oz + daz * az_,
+                (oy * zz - oz * zy, oz * zx - ox * zz, ox * zy - oy * zx, zx, zy, zz)))
+        columns = [None, None, None]
+        twists = [link[21] for link in links]
+        total = links[2][:21]
+        for j in (2, 1, 0):
+            if j < 2:
+                total = [x + y for x, y in zip(total, links[j])]
+            a00, a01, a02, a11, a12, a22, b00, b01, b02, b10, b11, b12, b20, b21, b22, \
+                c00, c01, c02, c11, c12, c22 = total
+            vx, vy, vz, wx, wy, wz = twists[j]
+            columns[j] = (a00 * vx + a01 * vy + a02 * vz + b00 * wx + b01 * wy + b02 * wz,
+                          a01 * vx + a11 * vy + a12 * vz + b10 * wx + b11 * wy + b12 * wz,
+                          a02 * vx + a12 * vy + a22 * vz + b20 * wx + b21 * wy + b22 * wz,
+                          b00 * vx + b10 * vy + b20 * vz + c00 * wx + c01 * wy + c02 * wz,
+                          b01 * vx + b11 * vy + b21 * vz + c01 * wx + c11 * wy + c12 * wz,
+                          b02 * vx + b12 * vy + b22 * vz + c02 * wx + c12 * wy + c22 * wz)
+        h_aa = ((a00, a01, a02, b00, b01, b02), (a01, a11, a12, b10, b11, b12),
+                (a02, a12, a22, b20, b21, b22), (b00, b10, b20, c00, c01, c02),
+                (b01, b11, b21, c01, c11, c12), (b02, b12, b22, c02, c12, c22))
+        (s1, s2, s3), (c1, c2, c3) = twists, columns
+        h11, h12, h13 = _dot6(s1, c1), _dot6(s1, c2), _dot6(s1, c3)
+        h22, h23, h33 = _dot6(s2, c2), _dot6(s2, c3), _dot6(s3, c3)
+        return h_aa, columns, ((h11, h12, h13), (h12, h22, h23), (h13, h23, h33))
 
     def apparent_inertia(
         self, q: FloatArray, dq: FloatArray, tau: FloatArray, base: BaseMotion,
@@ -650,6 +743,10 @@ def speed_moments_floats(a: tuple, b: tuple, length: float, nodes) -> tuple:
 
 def _cross(a, b) -> tuple:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot6(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
 
 
 def _axial_times(ax: int, inertia: tuple, lx: float, ly: float, lz: float,
