@@ -21,8 +21,6 @@ from .parameters import VehicleParameters
 from .spatial import (
     FloatArray,
     cross,
-    force_cross,
-    quaternion_rate,
     quaternion_to_rotation,
     rigid_inertia,
 )
@@ -47,6 +45,11 @@ class VehicleModel:
         self._r_g = np.array(p.r_g, dtype=float)
         self._r_b = np.array(p.r_b, dtype=float)
         self._current = np.array(p.current, dtype=float)
+        self._floats = (float(p.mass), tuple(float(v) for v in p.r_g),
+                        tuple(float(v) for v in p.r_b), tuple(float(v) for v in p.inertia),
+                        tuple(float(v) for v in p.added_mass), tuple(float(v) for v in self._d_lin),
+                        tuple(float(v) for v in self._d_quad), float(p.weight),
+                        float(p.buoyancy), tuple(float(v) for v in p.current))
 
     # ------------------------------------------------------------------ terms
     def current_body(self, quat: FloatArray) -> FloatArray:
@@ -86,35 +89,78 @@ class VehicleModel:
         apparent inertia and bias at the mount, folded into the mass matrix so that
         the coupled accelerations come out of one linear solve.
         """
-        x = np.asarray(x, dtype=float)
-        quat, nu = x[3:7], x[7:13]
-        c_b = self.current_body(quat)
-        nu_r = nu.copy()
-        nu_r[:3] -= c_b
-        # The current is constant in the world, so in body axes it turns with -w.
-        nu_c_dot = np.concatenate([-cross(nu[3:], c_b), np.zeros(3)])
-        rhs = (
-            np.asarray(tau, dtype=float)
-            - force_cross(nu, self.rigid_mass @ nu)
-            - force_cross(nu_r, self.added_mass @ nu_r)
-            - self.damping(nu_r)
-            - self.restoring(quat)
-            + self.added_mass @ nu_c_dot
-        )
-        mass = self.mass
-        if extra_inertia is not None:
-            mass = mass + extra_inertia
+        _, rhs = self.terms([float(v) for v in x], [float(v) for v in tau])
         if extra_bias is not None:
-            rhs = rhs - extra_bias
-        return np.linalg.solve(mass, rhs)
+            rhs = [r - float(b) for r, b in zip(rhs, extra_bias)]
+        mass = self.mass if extra_inertia is None else self.mass + extra_inertia
+        return np.linalg.solve(mass, np.array(rhs))
 
     def kinematics(self, x: FloatArray) -> FloatArray:
         """eta_dot = (R(q) v, 1/2 q (0, w)), (7,)."""
-        x = np.asarray(x, dtype=float)
-        quat, nu = x[3:7], x[7:13]
-        return np.concatenate(
-            [quaternion_to_rotation(quat) @ nu[:3], quaternion_rate(quat, nu[3:])]
+        return np.array(self.terms([float(v) for v in x], None)[0])
+
+    def terms(self, x: list[float], tau: list[float] | None) -> tuple[list, list | None]:
+        """(eta_dot (7 floats), the right-hand side M nu_dot = rhs (6 floats)) on floats,
+        for the state x (13 floats) and the thrust wrench tau (6 floats; None for the
+        kinematics only):
+
+            rhs = tau - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r - g(eta) + M_A nu_c_dot
+
+        The plant's RK4 evaluates it four times per step; on 3- and 6-vectors numpy's
+        per-call cost would dominate.
+        """
+        _, _, _, w, qx, qy, qz, vx, vy, vz, p, q, r = x
+        r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - w * qz), \
+            2.0 * (qx * qz + w * qy)
+        r10, r11, r12 = 2.0 * (qx * qy + w * qz), 1.0 - 2.0 * (qx * qx + qz * qz), \
+            2.0 * (qy * qz - w * qx)
+        r20, r21, r22 = 2.0 * (qx * qz - w * qy), 2.0 * (qy * qz + w * qx), \
+            1.0 - 2.0 * (qx * qx + qy * qy)
+        eta_dot = [r00 * vx + r01 * vy + r02 * vz, r10 * vx + r11 * vy + r12 * vz,
+                   r20 * vx + r21 * vy + r22 * vz,
+                   0.5 * (-qx * p - qy * q - qz * r), 0.5 * (w * p + qy * r - qz * q),
+                   0.5 * (w * q + qz * p - qx * r), 0.5 * (w * r + qx * q - qy * p)]
+        if tau is None:
+            return eta_dot, None
+        m, (gx, gy, gz), (bx, by, bz), (i1, i2, i3), ma, dl, dq, weight, buoyancy, \
+            (ux, uy, uz) = self._floats
+        # The current in body axes, R^T v_c, and nu_r = nu - (R^T v_c, 0).
+        cx = r00 * ux + r10 * uy + r20 * uz
+        cy = r01 * ux + r11 * uy + r21 * uz
+        cz = r02 * ux + r12 * uy + r22 * uz
+        nu_r = (vx - cx, vy - cy, vz - cz, p, q, r)
+        # C_RB(nu) nu = nu x* (M_RB nu), with M_RB nu = (m (v - r_g x w),
+        # m r_g x v + I_c w - m r_g x (r_g x w)).
+        ex, ey, ez = gy * r - gz * q, gz * p - gx * r, gx * q - gy * p
+        lx, ly, lz = m * (vx - ex), m * (vy - ey), m * (vz - ez)
+        hx = m * (gy * vz - gz * vy - (gy * ez - gz * ey)) + i1 * p
+        hy = m * (gz * vx - gx * vz - (gz * ex - gx * ez)) + i2 * q
+        hz = m * (gx * vy - gy * vx - (gx * ey - gy * ex)) + i3 * r
+        # M_A nu_r (diagonal) and the current's rate in body axes, -w x c.
+        ax_, ay_, az_ = ma[0] * nu_r[0], ma[1] * nu_r[1], ma[2] * nu_r[2]
+        kx, ky, kz = ma[3] * p, ma[4] * q, ma[5] * r
+        rx, ry, rz = nu_r[0], nu_r[1], nu_r[2]
+        # Restoring: weight -W (R^T e_z) at r_g, buoyancy B (R^T e_z) at r_b.
+        fx, fy, fz = (buoyancy - weight) * r20, (buoyancy - weight) * r21, \
+            (buoyancy - weight) * r22
+        nx = weight * (gz * r21 - gy * r22) + buoyancy * (by * r22 - bz * r21)
+        ny = weight * (gx * r22 - gz * r20) + buoyancy * (bz * r20 - bx * r22)
+        nz = weight * (gy * r20 - gx * r21) + buoyancy * (bx * r21 - by * r20)
+        coriolis = (
+            q * lz - r * ly + q * az_ - r * ay_,
+            r * lx - p * lz + r * ax_ - p * az_,
+            p * ly - q * lx + p * ay_ - q * ax_,
+            vy * lz - vz * ly + q * hz - r * hy + ry * az_ - rz * ay_ + q * kz - r * ky,
+            vz * lx - vx * lz + r * hx - p * hz + rz * ax_ - rx * az_ + r * kx - p * kz,
+            vx * ly - vy * lx + p * hy - q * hx + rx * ay_ - ry * ax_ + p * ky - q * kx,
         )
+        current_rate = (-(q * cz - r * cy), -(r * cx - p * cz), -(p * cy - q * cx))
+        restoring = (fx, fy, fz, nx, ny, nz)
+        rhs = [tau[j] - coriolis[j] - (dl[j] + dq[j] * abs(nu_r[j])) * nu_r[j] + restoring[j]
+               for j in range(6)]
+        for j in range(3):
+            rhs[j] += ma[j] * current_rate[j]
+        return eta_dot, rhs
 
     def derivative(
         self,

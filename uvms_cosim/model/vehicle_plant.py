@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .divergence import DivergenceError
+from .divergence import DivergenceError, all_finite, first_non_finite
 from .moving_base import Mount
 from .parameters import MountParameters, VehicleParameters
 from .spatial import FloatArray, rotation_to_quaternion, rpy_to_rotation, unpack_symmetric
@@ -56,13 +56,16 @@ class VehiclePlant:
                                    rotation_to_quaternion(rpy_to_rotation(rpy0)), np.zeros(6)])
         self.time = 0.0
         self.x = self._x0.copy()
-        self._previous: tuple[float, FloatArray] | None = None
+        self._previous: tuple[float, list[float]] | None = None
+        # ((state, tau, interface), nu_dot) of the last acceleration asked for.
+        self._now: tuple[list[float], list[float]] | None = None
 
     def reset(self, time: float = 0.0) -> None:
         """Return to the start pose, at rest, at ``time`` (s)."""
         self.time = float(time)
         self.x = self._x0.copy()
         self._previous = None
+        self._now = None
 
     def load(self, inertia: Sequence[float], bias: Sequence[float]
              ) -> tuple[FloatArray, FloatArray]:
@@ -75,7 +78,19 @@ class VehiclePlant:
                      bias: Sequence[float]) -> FloatArray:
         """nu_dot now, for the thrust wrench tau (body axes, about the body origin) and
         the arm's mount interface, (6,)."""
-        return self.model.acceleration(self.x, tau, *self.load(inertia, bias))
+        x = [float(v) for v in self.x]
+        key = [*x, *(float(v) for v in tau), *(float(v) for v in inertia),
+               *(float(v) for v in bias)]
+        if self._now is None or self._now[0] != key:
+            load, load_bias = self.load(key[19:40], key[40:])
+            self._now = (key, self._nu_dot(x, key[13:19], self.model.mass + load,
+                                           load_bias.tolist()))
+        return np.array(self._now[1])
+
+    def _nu_dot(self, x: list[float], tau: list[float], mass: FloatArray,
+                load_bias: list[float]) -> list[float]:
+        _, rhs = self.model.terms(x, tau)
+        return np.linalg.solve(mass, np.array([r - b for r, b in zip(rhs, load_bias)])).tolist()
 
     def step(self, t: float, h: float, tau: Sequence[float], inertia: Sequence[float],
              bias: Sequence[float]) -> None:
@@ -92,39 +107,55 @@ class VehiclePlant:
         """
         if not h > 0.0:
             raise ValueError(f"step size must be > 0, got {h}")
-        now = np.concatenate([np.asarray(inertia, dtype=float), np.asarray(bias, dtype=float)])
-        slope = np.zeros(27)
-        if self._previous is not None and self._previous[0] < t:
-            slope = (now - self._previous[1]) / (t - self._previous[0])
-        tau = np.asarray(tau, dtype=float)
+        tau = [float(v) for v in tau]
+        now = [*(float(v) for v in inertia), *(float(v) for v in bias)]
         model = self.model
-        kinematics, acceleration = model.kinematics, model.acceleration
+        terms, nu_dot = model.terms, self._nu_dot
         # The load is linear in the interface: its value and its rate at the body origin.
         inertia0, bias0 = self.load(now[:21], now[21:])
-        inertia1, bias1 = self.load(slope[:21], slope[21:])
+        mass0, bias0 = model.mass + inertia0, bias0.tolist()
+        previous = self._previous
+        moving = previous is not None and previous[0] < t
+        if moving:
+            t0, then = previous
+            slope = [(a - b) / (t - t0) for a, b in zip(now, then)]
+            inertia1, bias1 = self.load(slope[:21], slope[21:])
+            bias1 = bias1.tolist()
 
-        def f(x: FloatArray, s: float) -> FloatArray:
-            return np.concatenate([kinematics(x), acceleration(x, tau, inertia0 + s * inertia1,
-                                                               bias0 + s * bias1)])
+        def load_at(s: float) -> tuple[FloatArray, list[float]]:
+            if not moving:
+                return mass0, bias0
+            return mass0 + s * inertia1, [a + s * b for a, b in zip(bias0, bias1)]
+
+        def f(x: list[float], load: tuple[FloatArray, list[float]]) -> list[float]:
+            return terms(x, tau)[0] + nu_dot(x, tau, *load)
 
         n = max(1, math.ceil(h / self.max_step - 1e-9))
         hs = h / n
-        x = self.x
+        hh, h6 = 0.5 * hs, hs / 6.0
+        x = [float(v) for v in self.x]
         for j in range(n):
             s = j * hs
-            k1 = f(x, s)
-            k2 = f(x + 0.5 * hs * k1, s + 0.5 * hs)
-            k3 = f(x + 0.5 * hs * k2, s + 0.5 * hs)
-            k4 = f(x + hs * k3, s + hs)
-            x = x + (hs / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-            x[3:7] /= np.linalg.norm(x[3:7])
-        if not np.all(np.isfinite(x)):
-            bad = STATE_NAMES[int(np.argmin(np.isfinite(x)))]
-            raise DivergenceError(f"the vehicle's state is not finite after the step ({bad}): "
-                                  "the coupled system diverged")
-        self.x = x
+            start, mid = load_at(s), load_at(s + hh)
+            if j == 0 and self._now is not None and self._now[0] == [*x, *tau, *now]:
+                k1 = terms(x, None)[0] + self._now[1]  # the output's nu_dot at t
+            else:
+                k1 = f(x, start)
+            k2 = f([a + hh * b for a, b in zip(x, k1)], mid)
+            k3 = f([a + hh * b for a, b in zip(x, k2)], mid)
+            k4 = f([a + hs * b for a, b in zip(x, k3)], load_at(s + hs))
+            x = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+            qw, qx, qy, qz = x[3:7]
+            norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            x[3:7] = qw / norm, qx / norm, qy / norm, qz / norm
+        if not all_finite(x):
+            raise DivergenceError(f"the vehicle's state is not finite after the step "
+                                  f"({first_non_finite(STATE_NAMES, x)}): the coupled system "
+                                  "diverged")
+        self.x = np.array(x)
         self.time = t + h
         self._previous = (float(t), now)
+        self._now = None
 
     @property
     def position(self) -> FloatArray:
@@ -151,5 +182,6 @@ class VehiclePlant:
             raise ValueError(f"vehicle state must have 43 values, got {len(state)}")
         self.time = float(state[0])
         self.x = np.array(state[1:14], dtype=float)
-        self._previous = ((float(state[15]), np.array(state[16:43], dtype=float))
+        self._previous = ((float(state[15]), [float(v) for v in state[16:43]])
                           if state[14] else None)
+        self._now = None
