@@ -154,8 +154,9 @@ class Mount:
         self.rotation = rpy_to_rotation(p.rpy)
         self.transform = motion_transform(self.rotation, self.position)
         """X: twist_0 = X nu, and a frame-0 wrench is X^T times it at the body origin."""
-        self._rotation = tuple(float(c) for c in self.rotation.ravel())
-        self._position = tuple(float(c) for c in self.position)
+        self.rotation_floats = tuple(float(c) for c in self.rotation.ravel())
+        """The rotation's entries row by row, 9 floats."""
+        self.position_floats = tuple(float(c) for c in self.position)
 
     def base_motion(self, quat: FloatArray, nu: FloatArray, gravity: float,
                     current: FloatArray) -> BaseMotion:
@@ -169,8 +170,8 @@ class Mount:
     def to_frame0(self, motion) -> tuple:
         """X m for a motion vector of the body (6 floats): (R^T (v - p x w), R^T w)."""
         vx, vy, vz, wx, wy, wz = motion
-        px, py, pz = self._position
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._rotation
+        px, py, pz = self.position_floats
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self.rotation_floats
         x, y, z = vx - (py * wz - pz * wy), vy - (pz * wx - px * wz), vz - (px * wy - py * wx)
         return (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z,
                 r02 * x + r12 * y + r22 * z, r00 * wx + r10 * wy + r20 * wz,
@@ -191,7 +192,7 @@ class Mount:
             + (1.0 - 2.0 * (x * x + y * y)) * cz
         gx, gy = -2.0 * gravity * (x * z - w * y), -2.0 * gravity * (y * z + w * x)
         gz = -gravity * (1.0 - 2.0 * (x * x + y * y))
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._rotation
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self.rotation_floats
         return (self.to_frame0(nu),
                 (r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz,
                  r02 * gx + r12 * gy + r22 * gz),

@@ -29,12 +29,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .arm import ArmModel
+from .arm import ArmModel, end_effector_position
 from .divergence import DivergenceError, all_finite, first_non_finite
 from .moving_base import Mount, MountDynamics, MovingBaseArm
 from .parameters import MountParameters, PlantParameters
 from .plant import STATE_NAMES
-from .spatial import FloatArray, pack_symmetric, quaternion_to_rotation
+from .spatial import FloatArray
 
 
 class MovingBasePlant:
@@ -70,7 +70,6 @@ class MovingBasePlant:
         self.base: list[float] | None = None
         self._cache: tuple | None = None
         self._previous: tuple[float, list[float]] | None = None
-        self._ee: tuple[list[float], FloatArray] | None = None
         self.reset()
 
     def reset(self, time: float = 0.0) -> None:
@@ -139,7 +138,7 @@ class MovingBasePlant:
         if self._previous is not None and self._previous[0] < t:
             t0, acc0 = self._previous
             slope = [(a - b) / (t - t0) for a, b in zip(acc, acc0)]
-        z = [*self.x, *(float(v) for v in _unit(quaternion)), *(float(v) for v in nu)]
+        z = [*self.x, *_unit(quaternion), *(float(v) for v in nu)]
         n = max(1, math.ceil(h / self.params.max_step - 1e-9))
         hs = h / n
         hh, h6 = 0.5 * hs, hs / 6.0
@@ -176,47 +175,59 @@ class MovingBasePlant:
     def _base_now(self, quaternion: Sequence[float], nu: Sequence[float]) -> FloatArray:
         if self.base is not None:
             return self.base
-        return [*(float(v) for v in _unit(quaternion)), *(float(v) for v in nu)]
+        return [*_unit(quaternion), *(float(v) for v in nu)]
 
     def mount_dynamics(self, quaternion: Sequence[float], nu: Sequence[float]
                        ) -> MountDynamics:
         """The arm seen from its mount now; the inputs are used only before the first
         step (afterwards the plant's own copy of the base)."""
+        return self._interface(quaternion, nu)[1]
+
+    def _interface(self, quaternion: Sequence[float], nu: Sequence[float]) -> tuple:
+        # (key, dynamics, Lambda's rows, packed interface): the outputs read it twice
+        # per communication point, the mount interface and the interaction wrench.
         base = self._base_now(quaternion, nu)
         key = tuple(base)
         if self._cache is None or self._cache[0] != key:
-            self._cache = (key, self._dynamics(self.x, base))
-        return self._cache[1]
+            dyn = self._dynamics(self.x, base)
+            rows = dyn.inertia.tolist()
+            packed = [rows[i][j] for i in range(6) for j in range(i, 6)]
+            self._cache = (key, dyn, rows, [*packed, *dyn.bias.tolist()])
+        return self._cache
 
     def mount_interface(self, quaternion: Sequence[float], nu: Sequence[float]
                         ) -> list[float]:
         """The 21 packed values of Lambda and the 6 of b (frame 0), 27 floats."""
-        dyn = self.mount_dynamics(quaternion, nu)
-        return [*pack_symmetric(dyn.inertia), *(float(v) for v in dyn.bias)]
+        return list(self._interface(quaternion, nu)[3])
 
     def interaction_wrench(self, quaternion: Sequence[float], nu: Sequence[float],
                            nu_dot: Sequence[float]) -> list[float]:
         """The wrench the arm exerts on the vehicle at frame 0, -(Lambda A0 + b), (6,)."""
-        dyn = self.mount_dynamics(quaternion, nu)
-        acc0 = self.mount.transform @ np.asarray(nu_dot, dtype=float)
-        return [float(v) for v in -dyn.base_wrench(acc0)]
+        _, _, rows, interface = self._interface(quaternion, nu)
+        a1, a2, a3, a4, a5, a6 = self.mount.to_frame0([float(v) for v in nu_dot])
+        return [-(r1 * a1 + r2 * a2 + r3 * a3 + r4 * a4 + r5 * a5 + r6 * a6 + b)
+                for (r1, r2, r3, r4, r5, r6), b in zip(rows, interface[21:])]
 
     def end_effector(self) -> list[float]:
         """End-effector position in frame 0, (3,), m."""
-        return [float(v) for v in self._end_effector()]
-
-    def _end_effector(self) -> FloatArray:
-        # Read twice per communication point (frame 0 and world): once per state.
-        if self._ee is None or self._ee[0] != self.x:
-            self._ee = (list(self.x), self.arm.end_effector(self.x[0:3]))
-        return self._ee[1]
+        return list(end_effector_position(self.x[0:3], self.arm.lengths))
 
     def end_effector_world(self, position: Sequence[float], quaternion: Sequence[float]
                            ) -> list[float]:
         """The end effector in the world for the vehicle's position and attitude, (3,), m."""
-        rot = quaternion_to_rotation(_unit(quaternion))
-        local = self.mount.position + self.mount.rotation @ self._end_effector()
-        return [float(v) for v in np.asarray(position, dtype=float) + rot @ local]
+        x, y, z = end_effector_position(self.x[0:3], self.arm.lengths)
+        (px, py, pz), r = self.mount.position_floats, self.mount.rotation_floats
+        # In the body frame: the mount's position plus its rotation times the point.
+        bx = px + r[0] * x + r[1] * y + r[2] * z
+        by = py + r[3] * x + r[4] * y + r[5] * z
+        bz = pz + r[6] * x + r[7] * y + r[8] * z
+        qw, qx, qy, qz = _unit(quaternion)
+        return [float(position[0]) + (1.0 - 2.0 * (qy * qy + qz * qz)) * bx
+                + 2.0 * (qx * qy - qw * qz) * by + 2.0 * (qx * qz + qw * qy) * bz,
+                float(position[1]) + 2.0 * (qx * qy + qw * qz) * bx
+                + (1.0 - 2.0 * (qx * qx + qz * qz)) * by + 2.0 * (qy * qz - qw * qx) * bz,
+                float(position[2]) + 2.0 * (qx * qz - qw * qy) * bx
+                + 2.0 * (qy * qz + qw * qx) * by + (1.0 - 2.0 * (qx * qx + qy * qy)) * bz]
 
     # ------------------------------------------------------------------ state
     def get_state(self) -> tuple[float, ...]:
@@ -240,9 +251,9 @@ class MovingBasePlant:
         self._cache = None
 
 
-def _unit(quaternion: Sequence[float]) -> FloatArray:
-    q = np.asarray(quaternion, dtype=float)
-    norm = float(np.linalg.norm(q))
+def _unit(quaternion: Sequence[float]) -> list[float]:
+    w, x, y, z = (float(c) for c in quaternion)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
     if not norm > 0.0:
-        raise ValueError(f"base quaternion must be non-zero, got {tuple(q)}")
-    return q / norm
+        raise ValueError(f"base quaternion must be non-zero, got {(w, x, y, z)}")
+    return [w / norm, x / norm, y / norm, z / norm]
