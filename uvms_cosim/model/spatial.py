@@ -144,10 +144,18 @@ def unpack_symmetric(values) -> FloatArray:
     """The symmetric 6x6 matrix of :func:`pack_symmetric`'s 21 values, (6, 6)."""
     if len(values) != 21:
         raise ValueError(f"a packed symmetric 6x6 matrix has 21 values, got {len(values)}")
-    out = np.empty((6, 6))
+    return np.asarray(values, dtype=float)[_PACKED_INDEX]
+
+
+def _packed_index() -> FloatArray:
+    index = np.empty((6, 6), dtype=int)
     k = 0
     for i in range(6):
         for j in range(i, 6):
-            out[i, j] = out[j, i] = values[k]
+            index[i, j] = index[j, i] = k
             k += 1
-    return out
+    return index
+
+
+_PACKED_INDEX = _packed_index()
+"""Entry (i, j) of a symmetric 6x6 matrix is value _PACKED_INDEX[i, j] of its packing."""

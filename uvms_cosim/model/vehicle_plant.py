@@ -83,14 +83,16 @@ class VehiclePlant:
                *(float(v) for v in bias)]
         if self._now is None or self._now[0] != key:
             load, load_bias = self.load(key[19:40], key[40:])
-            self._now = (key, self._nu_dot(x, key[13:19], self.model.mass + load,
-                                           load_bias.tolist()))
+            self._now = (key, self._rates(x, key[13:19], self.model.mass + load,
+                                          load_bias.tolist())[1])
         return np.array(self._now[1])
 
-    def _nu_dot(self, x: list[float], tau: list[float], mass: FloatArray,
-                load_bias: list[float]) -> list[float]:
-        _, rhs = self.model.terms(x, tau)
-        return np.linalg.solve(mass, np.array([r - b for r, b in zip(rhs, load_bias)])).tolist()
+    def _rates(self, x: list[float], tau: list[float], mass: FloatArray,
+               load_bias: list[float]) -> tuple[list[float], list[float]]:
+        """(eta_dot, nu_dot) for the state x with the load (mass matrix, its bias)."""
+        eta_dot, rhs = self.model.terms(x, tau)
+        rhs = np.array([r - b for r, b in zip(rhs, load_bias)])
+        return eta_dot, np.linalg.solve(mass, rhs).tolist()
 
     def step(self, t: float, h: float, tau: Sequence[float], inertia: Sequence[float],
              bias: Sequence[float]) -> None:
@@ -110,7 +112,7 @@ class VehiclePlant:
         tau = [float(v) for v in tau]
         now = [*(float(v) for v in inertia), *(float(v) for v in bias)]
         model = self.model
-        terms, nu_dot = model.terms, self._nu_dot
+        terms, rates = model.terms, self._rates
         # The load is linear in the interface: its value and its rate at the body origin.
         inertia0, bias0 = self.load(now[:21], now[21:])
         mass0, bias0 = model.mass + inertia0, bias0.tolist()
@@ -128,7 +130,8 @@ class VehiclePlant:
             return mass0 + s * inertia1, [a + s * b for a, b in zip(bias0, bias1)]
 
         def f(x: list[float], load: tuple[FloatArray, list[float]]) -> list[float]:
-            return terms(x, tau)[0] + nu_dot(x, tau, *load)
+            eta_dot, nu_dot = rates(x, tau, *load)
+            return eta_dot + nu_dot
 
         n = max(1, math.ceil(h / self.max_step - 1e-9))
         hs = h / n
