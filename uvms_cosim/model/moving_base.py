@@ -379,11 +379,22 @@ class MovingBaseArm:
         (tau_b, F_b) the inverse dynamics at ddq = 0, A0 = 0:
         ddq = H^-1 (tau - tau_b) - H^-1 H_aq^T A0, and F0 = Lambda A0 + b with
         Lambda = H_aa - H_aq H^-1 H_aq^T, b = F_b + H_aq H^-1 (tau - tau_b).
-        Written on floats (:meth:`mount_inertia_terms`): the plant needs it at every
+        Written on floats (:meth:`mount_floats`): the plant needs it at every
         communication point.
         """
+        lam, bias, free, coupling = self.mount_floats(
+            q, dq, tau, [float(c) for c in base.twist], [float(c) for c in base.gravity],
+            [float(c) for c in base.current])
+        return MountDynamics(inertia=np.array(lam), bias=np.array(bias),
+                             free_acceleration=np.array(free), coupling=np.array(coupling))
+
+    def mount_floats(self, q, dq, tau, twist, gravity, current) -> tuple:
+        """:meth:`mount_dynamics` on floats, for frame 0's twist (6 floats) and the
+        gravity and current in its axes (3 floats each): (Lambda as 6 rows of 6, b (6),
+        free acceleration (3), coupling as 3 rows of 6)."""
         q = [float(v) for v in q]
-        (t1, t2, t3), wrench = self.bias(q, dq, base, _ZERO6)
+        (t1, t2, t3), wrench = self.recursion(q, [float(v) for v in dq], twist, _ZERO6,
+                                              gravity, current)
         h_aa, columns, ((a, b, c), (_, d, e), (_, _, f)) = self.mount_inertia_terms(q)
         # H^-1 by cofactors (symmetric positive definite, 3 x 3).
         c11, c12, c13 = d * f - e * e, c * e - b * f, b * e - c * d
@@ -394,16 +405,19 @@ class MovingBaseArm:
         r1, r2, r3 = float(tau[0]) - t1, float(tau[1]) - t2, float(tau[2]) - t3
         free = [x * r1 + y * r2 + z * r3 for x, y, z in inverse]
         s1, s2, s3 = columns
-        # coupling = H^-1 H_aq^T (3 rows of 6); Lambda = H_aa - H_aq coupling.
+        # coupling = H^-1 H_aq^T (3 rows of 6); Lambda = H_aa - H_aq coupling, of which
+        # the upper triangle is computed and mirrored.
         coupling = [[x * p + y * q_ + z * w for p, q_, w in zip(s1, s2, s3)]
                     for x, y, z in inverse]
         k1, k2, k3 = coupling
-        lam = np.array([[h_aa[i][j] - (s1[i] * k1[j] + s2[i] * k2[j] + s3[i] * k3[j])
-                         for j in range(6)] for i in range(6)])
-        bias = [w + x * free[0] + y * free[1] + z * free[2]
-                for w, x, y, z in zip(wrench, s1, s2, s3)]
-        return MountDynamics(inertia=0.5 * (lam + lam.T), bias=np.array(bias),
-                             free_acceleration=np.array(free), coupling=np.array(coupling))
+        lam = [[0.0] * 6 for _ in range(6)]
+        for i in range(6):
+            row, x, y, z = h_aa[i], s1[i], s2[i], s3[i]
+            for j in range(i, 6):
+                lam[i][j] = lam[j][i] = row[j] - (x * k1[j] + y * k2[j] + z * k3[j])
+        f1, f2, f3 = free
+        bias = [w + x * f1 + y * f2 + z * f3 for w, x, y, z in zip(wrench, s1, s2, s3)]
+        return lam, bias, free, coupling
 
     def mount_inertia_terms(self, q) -> tuple:
         """The blocks of :meth:`system_mass_matrix` on floats: (H_aa as 6 rows of 6,

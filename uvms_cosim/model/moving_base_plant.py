@@ -86,10 +86,13 @@ class MovingBasePlant:
         """Km I - b dq, (3,), N m."""
         return self._km * np.asarray(x[6:9]) - self._b * np.asarray(x[3:6])
 
-    def _dynamics(self, x: Sequence[float], base: FloatArray) -> MountDynamics:
-        motion = self.mount.base_motion(base[:4], base[4:], self.arm.params.gravity,
-                                        self.current)
-        return self.arm.mount_dynamics(x[0:3], x[3:6], self.joint_torques(x), motion)
+    def _interface_floats(self, x: Sequence[float], base: Sequence[float]) -> tuple:
+        """(Lambda's rows, b) at frame 0 for the plant state x and the base copy."""
+        twist, gravity, current = self.mount.motion_floats(base[:4], base[4:], self._gravity,
+                                                           self._current)
+        (km1, km2, km3), (f1, f2, f3), *_ = self._motor
+        tau = (km1 * x[6] - f1 * x[3], km2 * x[7] - f2 * x[4], km3 * x[8] - f3 * x[5])
+        return self.arm.mount_floats(x[0:3], x[3:6], tau, twist, gravity, current)
 
     def derivative(self, z: FloatArray, u: FloatArray, nu_dot: FloatArray) -> FloatArray:
         """d/dt of z = (q, dq, I, quaternion, nu), (19,), for the vehicle's nu_dot."""
@@ -181,32 +184,34 @@ class MovingBasePlant:
                        ) -> MountDynamics:
         """The arm seen from its mount now; the inputs are used only before the first
         step (afterwards the plant's own copy of the base)."""
-        return self._interface(quaternion, nu)[1]
+        lam, bias, free, coupling = self._interface(quaternion, nu)[1]
+        return MountDynamics(inertia=np.array(lam), bias=np.array(bias),
+                             free_acceleration=np.array(free), coupling=np.array(coupling))
 
     def _interface(self, quaternion: Sequence[float], nu: Sequence[float]) -> tuple:
-        # (key, dynamics, Lambda's rows, packed interface): the outputs read it twice
-        # per communication point, the mount interface and the interaction wrench.
+        # (key, mount floats, packed interface): the outputs read it twice per
+        # communication point, for the mount interface and the interaction wrench.
         base = self._base_now(quaternion, nu)
         key = tuple(base)
         if self._cache is None or self._cache[0] != key:
-            dyn = self._dynamics(self.x, base)
-            rows = dyn.inertia.tolist()
+            dyn = self._interface_floats(self.x, base)
+            rows = dyn[0]
             packed = [rows[i][j] for i in range(6) for j in range(i, 6)]
-            self._cache = (key, dyn, rows, [*packed, *dyn.bias.tolist()])
+            self._cache = (key, dyn, [*packed, *dyn[1]])
         return self._cache
 
     def mount_interface(self, quaternion: Sequence[float], nu: Sequence[float]
                         ) -> list[float]:
         """The 21 packed values of Lambda and the 6 of b (frame 0), 27 floats."""
-        return list(self._interface(quaternion, nu)[3])
+        return list(self._interface(quaternion, nu)[2])
 
     def interaction_wrench(self, quaternion: Sequence[float], nu: Sequence[float],
                            nu_dot: Sequence[float]) -> list[float]:
         """The wrench the arm exerts on the vehicle at frame 0, -(Lambda A0 + b), (6,)."""
-        _, _, rows, interface = self._interface(quaternion, nu)
+        _, (rows, bias, _, _), _ = self._interface(quaternion, nu)
         a1, a2, a3, a4, a5, a6 = self.mount.to_frame0([float(v) for v in nu_dot])
         return [-(r1 * a1 + r2 * a2 + r3 * a3 + r4 * a4 + r5 * a5 + r6 * a6 + b)
-                for (r1, r2, r3, r4, r5, r6), b in zip(rows, interface[21:])]
+                for (r1, r2, r3, r4, r5, r6), b in zip(rows, bias)]
 
     def end_effector(self) -> list[float]:
         """End-effector position in frame 0, (3,), m."""
