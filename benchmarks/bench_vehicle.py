@@ -25,6 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_core import _timer_overhead
+
 from uvms_cosim.cosim.service import prepare
 from uvms_cosim.fmi.components import build
 
@@ -55,16 +57,6 @@ def scenario_cores(fmu_dir: Path) -> dict:
                   if model.variables[n].causality == "parameter"}
         cores[inst] = build(model.model_name, params)
     return cores
-
-
-def _timer_overhead(samples: int = 100_000) -> float:
-    """Cost of one perf_counter() call and a subtraction, s."""
-    clock = time.perf_counter
-    t0 = clock()
-    for _ in range(samples):
-        a = clock()
-        _ = clock() - a
-    return (clock() - t0) / samples / 2.0
 
 
 def instrumented_loop(cores: dict, stop: float, step: float) -> dict[str, float]:

@@ -613,3 +613,21 @@ def test_float_mount_inertia_is_the_system_mass_matrix(hydrodynamics):
             assert np.abs(np.array(h_aa) - full[:6, :6]).max() <= 1e-12 * scale
             assert np.abs(np.array(columns).T - full[:6, 6:]).max() <= 1e-12 * scale
             assert np.abs(np.array(h_qq) - full[6:, 6:]).max() <= 1e-12 * scale
+
+
+@pytest.mark.parametrize("hydrodynamics", [True, False])
+def test_float_recursion_in_still_water_is_the_inverse_dynamics(hydrodynamics):
+    """Without current the float recursion takes its still-water branch (rigid and
+    added mass as one inertia); it still equals inverse_dynamics."""
+    rng = np.random.default_rng(RNG_SEED + 13)
+    arms = [MovingBaseArm(ArmParameters(**size, hydrodynamics=hydrodynamics))
+            for size in ({}, SMALL_ARM)]
+    worst = 0.0
+    for k in range(120):
+        arm, rate = arms[k % 2], 3.0 if k % 4 < 2 else 1e-3
+        q, dq, twist, down, acc = (rng.normal(size=n) for n in (3, 3, 6, 3, 6))
+        still = BaseMotion(twist, 5.0 * down, np.zeros(3))
+        ref = np.concatenate(arm.inverse_dynamics(q, rate * dq, np.zeros(3), still, acc))
+        got = np.concatenate(arm.bias(q, rate * dq, still, acc))
+        worst = max(worst, float(np.abs(got - ref).max() / np.abs(ref).max()))
+    assert worst <= 1e-13

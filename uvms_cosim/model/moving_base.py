@@ -437,7 +437,9 @@ class MovingBaseArm:
         ox = oy = oz = 0.0
         links = []
         for k in (0, 1, 2):
-            rf, (tx, ty, tz), ax, rigid, added, *_ = self._fast[k]
+            rf, t, ax, _, _, total, *_ = self._fast[k]
+            tx, ty, tz = t or (0.0, 0.0, 0.0)
+            rf = rf or _IDENTITY
             r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
             ox, oy, oz = (ox + r00 * tx + r01 * ty + r02 * tz, oy + r10 * tx + r11 * ty + r12 * tz,
                           oz + r20 * tx + r21 * ty + r22 * tz)
@@ -455,8 +457,7 @@ class MovingBaseArm:
                  cq * p20 + sq * p21, cq * p21 - sq * p20, r20 * f02 + r21 * f12 + r22 * f22)
             ux, uy, uz = r[ax], r[3 + ax], r[6 + ax]
             zx, zy, zz = r[2], r[5], r[8]
-            m_a, m_n, c, i_a, i_n = (rigid if added is None
-                                     else tuple(x + y for x, y in zip(rigid, added)))
+            m_a, m_n, c, i_a, i_n = total
             d, di = m_a - m_n, i_a - i_n
             ax_, ay_, az_ = oy * uz - oz * uy, oz * ux - ox * uz, ox * uy - oy * ux
             diag = i_n + 2.0 * c * (ox * ux + oy * uy + oz * uz) + m_n * (ox * ox + oy * oy
@@ -590,41 +591,51 @@ class MovingBaseArm:
         avx, avy, avz, awx, awy, awz = acceleration
         gx, gy, gz = gravity
         cx, cy, cz = current
+        still = cx == 0.0 and cy == 0.0 and cz == 0.0
         links = []
-        for k, (rf, t, ax, rigid, added, ln, wet, kd, nodes) in enumerate(self._fast):
-            f00, f01, f02, f10, f11, f12, f20, f21, f22 = rf
-            tx, ty, tz = t
+        for k, (rf, t, ax, rigid, added, total, ln, wet, kd, nodes) in enumerate(self._fast):
+            # Into the link's axes, R^T = Rz(q)^T R_fix^T, after moving the reference
+            # point to the joint: v - t x w, a_v - t x a_w (R_fix = 1 and t = 0 skipped).
+            if t is not None:
+                tx, ty, tz = t
+                vx, vy, vz = (vx - (ty * wz - tz * wy), vy - (tz * wx - tx * wz),
+                              vz - (tx * wy - ty * wx))
+                avx, avy, avz = (avx - (ty * awz - tz * awy), avy - (tz * awx - tx * awz),
+                                 avz - (tx * awy - ty * awx))
+            if rf is not None:
+                f00, f01, f02, f10, f11, f12, f20, f21, f22 = rf
+                vx, vy, vz = (f00 * vx + f10 * vy + f20 * vz, f01 * vx + f11 * vy + f21 * vz,
+                              f02 * vx + f12 * vy + f22 * vz)
+                wx, wy, wz = (f00 * wx + f10 * wy + f20 * wz, f01 * wx + f11 * wy + f21 * wz,
+                              f02 * wx + f12 * wy + f22 * wz)
+                avx, avy, avz = (f00 * avx + f10 * avy + f20 * avz,
+                                 f01 * avx + f11 * avy + f21 * avz,
+                                 f02 * avx + f12 * avy + f22 * avz)
+                awx, awy, awz = (f00 * awx + f10 * awy + f20 * awz,
+                                 f01 * awx + f11 * awy + f21 * awz,
+                                 f02 * awx + f12 * awy + f22 * awz)
+                gx, gy, gz = (f00 * gx + f10 * gy + f20 * gz, f01 * gx + f11 * gy + f21 * gz,
+                              f02 * gx + f12 * gy + f22 * gz)
+                cx, cy, cz = (f00 * cx + f10 * cy + f20 * cz, f01 * cx + f11 * cy + f21 * cz,
+                              f02 * cx + f12 * cy + f22 * cz)
             cq, sq = math.cos(q[k]), math.sin(q[k])
-            # R = R_fix Rz(q); vectors go into link axes with R^T, after moving the
-            # reference point to the joint: v - t x w, a_v - t x a_w.
-            r00, r01 = cq * f00 + sq * f01, cq * f01 - sq * f00
-            r10, r11 = cq * f10 + sq * f11, cq * f11 - sq * f10
-            r20, r21 = cq * f20 + sq * f21, cq * f21 - sq * f20
-            r02, r12, r22 = f02, f12, f22
-            x, y, z = vx - (ty * wz - tz * wy), vy - (tz * wx - tx * wz), vz - (tx * wy - ty * wx)
-            vx, vy, vz = (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z,
-                          r02 * x + r12 * y + r22 * z)
-            x, y, z = (avx - (ty * awz - tz * awy), avy - (tz * awx - tx * awz),
-                       avz - (tx * awy - ty * awx))
-            avx, avy, avz = (r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z,
-                             r02 * x + r12 * y + r22 * z)
-            wx, wy, wz = (r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz,
-                          r02 * wx + r12 * wy + r22 * wz)
-            awx, awy, awz = (r00 * awx + r10 * awy + r20 * awz,
-                             r01 * awx + r11 * awy + r21 * awz,
-                             r02 * awx + r12 * awy + r22 * awz)
-            gx, gy, gz = (r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz,
-                          r02 * gx + r12 * gy + r22 * gz)
-            cx, cy, cz = (r00 * cx + r10 * cy + r20 * cz, r01 * cx + r11 * cy + r21 * cz,
-                          r02 * cx + r12 * cy + r22 * cz)
+            vx, vy = cq * vx + sq * vy, cq * vy - sq * vx
+            wx, wy = cq * wx + sq * wy, cq * wy - sq * wx
+            avx, avy = cq * avx + sq * avy, cq * avy - sq * avx
+            awx, awy = cq * awx + sq * awy, cq * awy - sq * awx
+            gx, gy = cq * gx + sq * gy, cq * gy - sq * gx
+            cx, cy = cq * cx + sq * cy, cq * cy - sq * cx
             # The joint: w += (0, 0, dq), a += V x (0, 0, 0, 0, 0, dq).
             wq = dq[k]
             wz += wq
             avx, avy = avx + vy * wq, avy - vx * wq
             awx, awy = awx + wy * wq, awy - wx * wq
-            # Rigid body: I A + V x* (I V).
-            fx, fy, fz, nx, ny, nz = _axial_times(ax, rigid, avx, avy, avz, awx, awy, awz)
-            hx, hy, hz, kx, ky, kz = _axial_times(ax, rigid, vx, vy, vz, wx, wy, wz)
+            # Rigid body, I A + V x* (I V), and in still water the added mass alike:
+            # with them together in ``total``, T A + V x* (T V).
+            fx, fy, fz, nx, ny, nz = _axial_times(ax, total if still else rigid,
+                                                  avx, avy, avz, awx, awy, awz)
+            hx, hy, hz, kx, ky, kz = _axial_times(ax, total if still else rigid,
+                                                  vx, vy, vz, wx, wy, wz)
             fx += wy * hz - wz * hy
             fy += wz * hx - wx * hz
             fz += wx * hy - wy * hx
@@ -633,7 +644,7 @@ class MovingBaseArm:
             nz += vx * hy - vy * hx + wx * ky - wy * kx
             # Relative to the water: V_r = V - (c, 0), A_r = A + (w x c, 0).
             rx, ry, rz = vx - cx, vy - cy, vz - cz
-            if added is not None:
+            if added is not None and not still:
                 # Added mass: M_A A_r + V_r x* (M_A V_r).
                 px, py, pz, lx, ly, lz = _axial_times(
                     ax, added, avx + wy * cz - wz * cy, avy + wz * cx - wx * cz,
@@ -678,30 +689,32 @@ class MovingBaseArm:
                     nx, nz = nx - arm * bz, nz + arm * bx
                 else:
                     nx, ny = nx + arm * by, ny - arm * bx
-            links.append((r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz,
-                          fx, fy, fz, nx, ny, nz))
+            links.append((cq, sq, fx, fy, fz, nx, ny, nz))
         # Backward: the joint torque is the moment about the joint's z; the parent
-        # gets X^T f = (R f, t x R f + R n).
+        # gets X^T f = (R f, t x R f + R n), R = R_fix Rz(q).
         tau = [0.0, 0.0, 0.0]
         ux = uy = uz = ox = oy = oz = 0.0
         for k in (2, 1, 0):
-            (r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz,
-             fx, fy, fz, nx, ny, nz) = links[k]
+            cq, sq, fx, fy, fz, nx, ny, nz = links[k]
+            rf, t = self._fast[k][:2]
             fx, fy, fz = fx + ux, fy + uy, fz + uz
             nx, ny, nz = nx + ox, ny + oy, nz + oz
             tau[k] = nz
-            ux = r00 * fx + r01 * fy + r02 * fz
-            uy = r10 * fx + r11 * fy + r12 * fz
-            uz = r20 * fx + r21 * fy + r22 * fz
-            ox = ty * uz - tz * uy + r00 * nx + r01 * ny + r02 * nz
-            oy = tz * ux - tx * uz + r10 * nx + r11 * ny + r12 * nz
-            oz = tx * uy - ty * ux + r20 * nx + r21 * ny + r22 * nz
+            ux, uy, uz = cq * fx - sq * fy, sq * fx + cq * fy, fz
+            ox, oy, oz = cq * nx - sq * ny, sq * nx + cq * ny, nz
+            if rf is not None:
+                ux, uy, uz = _rotate(rf, ux, uy, uz)
+                ox, oy, oz = _rotate(rf, ox, oy, oz)
+            if t is not None:
+                tx, ty, tz = t
+                ox, oy, oz = ox + ty * uz - tz * uy, oy + tz * ux - tx * uz, oz + tx * uy - ty * ux
         return tuple(tau), (ux, uy, uz, ox, oy, oz)
 
     def _fast_constants(self) -> list:
-        """Per link: R_fix (9 floats, row-major), t, the axis index, the rigid and the
-        added inertia in :func:`_axial_times` form (None without added mass), length,
-        wet mass, drag factor and quadrature nodes."""
+        """Per link: R_fix (9 floats, row-major; None for the identity), t (None for
+        0), the axis index, the rigid, the added (None without) and the total inertia
+        in :func:`_axial_times` form, length, wet mass, drag factor and quadrature
+        nodes."""
         p = self.params
         out = []
         for k in range(3):
@@ -715,9 +728,12 @@ class MovingBaseArm:
             per_length = p.Ca * p.rho * math.pi * ri * ri if p.hydrodynamics else 0.0
             added = ((0.0, per_length * li, 0.5 * per_length * li * li, 0.0,
                       per_length * li ** 3 / 3.0) if per_length != 0.0 else None)
-            out.append((tuple(float(c) for c in np.asarray(r_fix).ravel()),
-                        tuple(float(c) for c in t_fix), ax, rigid, added, li,
-                        float(self._wet[k]), float(self._kd[k]), self._nodes[k]))
+            total = rigid if added is None else tuple(x + y for x, y in zip(rigid, added))
+            rf = tuple(float(c) for c in np.asarray(r_fix).ravel())
+            t = tuple(float(c) for c in t_fix)
+            out.append((None if rf == _IDENTITY else rf, None if t == (0.0, 0.0, 0.0) else t,
+                        ax, rigid, added, total, li, float(self._wet[k]), float(self._kd[k]),
+                        self._nodes[k]))
         return out
 
 
@@ -760,6 +776,12 @@ def _cross(a, b) -> tuple:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
+def _rotate(r: tuple, x: float, y: float, z: float) -> tuple:
+    """R (x, y, z) for the 9 entries of R row by row."""
+    return (r[0] * x + r[1] * y + r[2] * z, r[3] * x + r[4] * y + r[5] * z,
+            r[6] * x + r[7] * y + r[8] * z)
+
+
 def _dot6(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
 
@@ -787,6 +809,7 @@ def _axial_times(ax: int, inertia: tuple, lx: float, ly: float, lz: float,
 
 
 _ZERO6 = (0.0,) * 6
+_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 def _rz(angle: float) -> FloatArray:
