@@ -755,25 +755,21 @@ def speed_moments_floats(a: tuple, b: tuple, length: float, nodes) -> tuple:
             j1 += sp * s
             j2 += sp * s * s
         return j0, j1, j2
-    n = _cross(a, b)
-    h2 = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) / (big_b * big_b)
-
-    def antiderivatives(u: float):
-        root = math.sqrt(u * u + h2)
-        log_term = h2 * math.asinh(u / math.sqrt(h2)) if h2 > 1e-30 * (u * u + 1e-300) else 0.0
-        f0 = 0.5 * (u * root + log_term)
-        cube = root**3
-        return f0, cube / 3.0, 0.25 * (u * cube - h2 * f0)
-
-    f0a, f1a, f2a = antiderivatives(-s0)
-    f0b, f1b, f2b = antiderivatives(length - s0)
-    e0, e1, e2 = f0b - f0a, f1b - f1a, f2b - f2a
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    n0, n1, n2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    h2 = (n0 * n0 + n1 * n1 + n2 * n2) / (big_b * big_b)
+    # The antiderivatives of speed_moments at both ends, written out (no closure).
+    u, v = -s0, length - s0
+    root_u, root_v = math.sqrt(u * u + h2), math.sqrt(v * v + h2)
+    log_u = h2 * math.asinh(u / math.sqrt(h2)) if h2 > 1e-30 * (u * u + 1e-300) else 0.0
+    log_v = h2 * math.asinh(v / math.sqrt(h2)) if h2 > 1e-30 * (v * v + 1e-300) else 0.0
+    f0u, f0v = 0.5 * (u * root_u + log_u), 0.5 * (v * root_v + log_v)
+    cube_u, cube_v = root_u**3, root_v**3
+    e0, e1 = f0v - f0u, cube_v / 3.0 - cube_u / 3.0
+    e2 = 0.25 * (v * cube_v - h2 * f0v) - 0.25 * (u * cube_u - h2 * f0u)
     root_b = math.sqrt(big_b)
     return (root_b * e0, root_b * (e1 + s0 * e0), root_b * (e2 + 2.0 * s0 * e1 + s0 * s0 * e0))
-
-
-def _cross(a, b) -> tuple:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def _rotate(r: tuple, x: float, y: float, z: float) -> tuple:
