@@ -28,19 +28,24 @@ from .spatial import FloatArray, rotation_to_quaternion, rpy_to_rotation
 def attitude_error(quaternion: Sequence[float], desired: Sequence[float]) -> FloatArray:
     """The rotation vector (body axes) that turns attitude ``quaternion`` into
     ``desired``, with the angle in [0, pi], (3,), rad."""
-    w1, x1, y1, z1 = (float(c) for c in quaternion)
-    w2, x2, y2, z2 = (float(c) for c in desired)
+    return np.array(_attitude_error(*(float(c) for c in quaternion),
+                                    *(float(c) for c in desired)))
+
+
+def _attitude_error(w1: float, x1: float, y1: float, z1: float,
+                    w2: float, x2: float, y2: float, z2: float) -> tuple[float, float, float]:
     # q_e = conj(q) * q_d
     w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-    v = np.array([w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2,
-                  w1 * y2 - y1 * w2 - z1 * x2 + x1 * z2,
-                  w1 * z2 - z1 * w2 - x1 * y2 + y1 * x2])
+    vx = w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2
+    vy = w1 * y2 - y1 * w2 - z1 * x2 + x1 * z2
+    vz = w1 * z2 - z1 * w2 - x1 * y2 + y1 * x2
     if w < 0.0:
-        w, v = -w, -v
-    s = float(np.linalg.norm(v))
+        w, vx, vy, vz = -w, -vx, -vy, -vz
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
     if s == 0.0:
-        return np.zeros(3)
-    return (2.0 * math.atan2(s, w) / s) * v
+        return 0.0, 0.0, 0.0
+    k = 2.0 * math.atan2(s, w) / s
+    return k * vx, k * vy, k * vz
 
 
 class StationKeepingController:
@@ -49,53 +54,61 @@ class StationKeepingController:
     def __init__(self, params: StationKeepingParameters | None = None) -> None:
         p = params if params is not None else StationKeepingParameters()
         self.params = p
-        self._p_d = np.array(p.position_d, dtype=float)
-        self._q_d = rotation_to_quaternion(rpy_to_rotation(p.rpy_d))
-        self._kp, self._ki, self._kd = (np.array(g, dtype=float) for g in (p.kp, p.ki, p.kd))
-        self._limit = np.array(p.tau_max, dtype=float)
-        self.integral = np.zeros(6)
-        self.tau = np.zeros(6)
+        self._p_d = tuple(float(v) for v in p.position_d)
+        self._q_d = tuple(float(v) for v in rotation_to_quaternion(rpy_to_rotation(p.rpy_d)))
+        self._gains = tuple(zip(*(tuple(float(v) for v in g)
+                                  for g in (p.kp, p.ki, p.kd, p.tau_max))))
+        self.integral = [0.0] * 6
+        self.tau = [0.0] * 6
 
     def reset(self) -> None:
         """No thrust and no integral, as at the start."""
-        self.integral = np.zeros(6)
-        self.tau = np.zeros(6)
+        self.integral = [0.0] * 6
+        self.tau = [0.0] * 6
 
     def error(self, position: Sequence[float], quaternion: Sequence[float]) -> FloatArray:
         """(e_p, e_a) of the module docstring, (6,)."""
-        q = np.asarray(quaternion, dtype=float)
-        q = q / np.linalg.norm(q)
-        w, x, y, z = q
+        return np.array(self._error(position, quaternion))
+
+    def _error(self, position: Sequence[float], quaternion: Sequence[float]) -> tuple:
+        w, x, y, z = (float(c) for c in quaternion)
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
         # R^T (p_d - p) without building R.
-        d = self._p_d - np.asarray(position, dtype=float)
-        rot_t = np.array([
-            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)],
-            [2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z + w * x)],
-            [2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)],
-        ])
-        return np.concatenate([rot_t @ d, attitude_error(q, self._q_d)])
+        dx, dy, dz = (d - float(c) for d, c in zip(self._p_d, position))
+        return ((1.0 - 2.0 * (y * y + z * z)) * dx + 2.0 * (x * y + w * z) * dy
+                + 2.0 * (x * z - w * y) * dz,
+                2.0 * (x * y - w * z) * dx + (1.0 - 2.0 * (x * x + z * z)) * dy
+                + 2.0 * (y * z + w * x) * dz,
+                2.0 * (x * z + w * y) * dx + 2.0 * (y * z - w * x) * dy
+                + (1.0 - 2.0 * (x * x + y * y)) * dz,
+                *_attitude_error(w, x, y, z, *self._q_d))
 
     def output(self) -> list[float]:
         """The thrust wrench applied now (computed at the last sample), (6,)."""
-        return [float(v) for v in self.tau]
+        return list(self.tau)
 
     def step(self, h: float, position: Sequence[float], quaternion: Sequence[float],
              nu: Sequence[float]) -> None:
         """Sample the measurement, integrate the error over h (s) and compute the
         thrust applied from the next sample on."""
-        e = self.error(position, quaternion)
-        raw = self._kp * e + self._ki * self.integral - self._kd * np.asarray(nu, dtype=float)
-        limited = self._limit > 0.0
-        saturated = limited & (np.abs(raw) > self._limit) & (np.sign(raw) == np.sign(e))
-        self.integral = self.integral + np.where(saturated, 0.0, e * h)
-        self.tau = np.where(limited, np.clip(raw, -self._limit, self._limit), raw)
+        integral, tau = [], []
+        for e, i, v, (kp, ki, kd, limit) in zip(self._error(position, quaternion),
+                                                self.integral, nu, self._gains):
+            raw = kp * e + ki * i - kd * float(v)
+            # Conditional integration: not while the axis saturates towards its error.
+            saturated = limit > 0.0 and abs(raw) > limit and (raw > 0.0) == (e > 0.0) \
+                and e != 0.0
+            integral.append(i if saturated else i + e * h)
+            tau.append(min(max(raw, -limit), limit) if limit > 0.0 else raw)
+        self.integral, self.tau = integral, tau
 
     def get_state(self) -> list[float]:
         """(integral (6), tau (6))."""
-        return [*(float(v) for v in self.integral), *(float(v) for v in self.tau)]
+        return [*self.integral, *self.tau]
 
     def set_state(self, state: Sequence[float]) -> None:
         if len(state) != 12:
             raise ValueError(f"station-keeping state must have 12 values, got {len(state)}")
-        self.integral = np.array(state[:6], dtype=float)
-        self.tau = np.array(state[6:], dtype=float)
+        self.integral = [float(v) for v in state[:6]]
+        self.tau = [float(v) for v in state[6:]]
