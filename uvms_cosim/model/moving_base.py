@@ -762,8 +762,9 @@ def speed_moments_floats(a: tuple, b: tuple, length: float, nodes) -> tuple:
     # The antiderivatives of speed_moments at both ends, written out (no closure).
     u, v = -s0, length - s0
     root_u, root_v = math.sqrt(u * u + h2), math.sqrt(v * v + h2)
-    log_u = h2 * math.asinh(u / math.sqrt(h2)) if h2 > 1e-30 * (u * u + 1e-300) else 0.0
-    log_v = h2 * math.asinh(v / math.sqrt(h2)) if h2 > 1e-30 * (v * v + 1e-300) else 0.0
+    h = math.sqrt(h2)
+    log_u = h2 * math.asinh(u / h) if h2 > 1e-30 * (u * u + 1e-300) else 0.0
+    log_v = h2 * math.asinh(v / h) if h2 > 1e-30 * (v * v + 1e-300) else 0.0
     f0u, f0v = 0.5 * (u * root_u + log_u), 0.5 * (v * root_v + log_v)
     cube_u, cube_v = root_u**3, root_v**3
     e0, e1 = f0v - f0u, cube_v / 3.0 - cube_u / 3.0
