@@ -657,27 +657,27 @@ class MovingBaseArm:
                 ny += ly + rz * hx - rx * hz + wz * kx - wx * kz
                 nz += lz + rx * hy - ry * hx + wx * ky - wy * kx
             if kd != 0.0:
-                # a: the normal part of the origin's velocity; b = w x e its growth per
-                # metre along the link.
+                # The drag on the velocity normal to the link: a at the origin, growing
+                # by b = w x e per metre; force kd (a J0 + b J1), moment e x kd (a J1 +
+                # b J2), per axis (the axial components are 0).
                 if ax == 0:
-                    a, b = (0.0, ry, rz), (0.0, wz, -wy)
+                    j0, j1, j2 = speed_moments_floats((0.0, ry, rz), (0.0, wz, -wy), ln, nodes)
+                    fy += kd * (ry * j0 + wz * j1)
+                    fz += kd * (rz * j0 - wy * j1)
+                    ny -= kd * (rz * j1 - wy * j2)
+                    nz += kd * (ry * j1 + wz * j2)
                 elif ax == 1:
-                    a, b = (rx, 0.0, rz), (-wz, 0.0, wx)
+                    j0, j1, j2 = speed_moments_floats((rx, 0.0, rz), (-wz, 0.0, wx), ln, nodes)
+                    fx += kd * (rx * j0 - wz * j1)
+                    fz += kd * (rz * j0 + wx * j1)
+                    nx += kd * (rz * j1 + wx * j2)
+                    nz -= kd * (rx * j1 - wz * j2)
                 else:
-                    a, b = (rx, ry, 0.0), (wy, -wx, 0.0)
-                j0, j1, j2 = speed_moments_floats(a, b, ln, nodes)
-                fx += kd * (a[0] * j0 + b[0] * j1)
-                fy += kd * (a[1] * j0 + b[1] * j1)
-                fz += kd * (a[2] * j0 + b[2] * j1)
-                mx, my, mz = (kd * (a[0] * j1 + b[0] * j2), kd * (a[1] * j1 + b[1] * j2),
-                              kd * (a[2] * j1 + b[2] * j2))
-                # e x (mx, my, mz)
-                if ax == 0:
-                    ny, nz = ny - mz, nz + my
-                elif ax == 1:
-                    nx, nz = nx + mz, nz - mx
-                else:
-                    nx, ny = nx - my, ny + mx
+                    j0, j1, j2 = speed_moments_floats((rx, ry, 0.0), (wy, -wx, 0.0), ln, nodes)
+                    fx += kd * (rx * j0 + wy * j1)
+                    fy += kd * (ry * j0 - wx * j1)
+                    nx -= kd * (ry * j1 - wx * j2)
+                    ny += kd * (rx * j1 + wy * j2)
             if wet != 0.0:
                 # Wet weight at mid-link: the force and its moment about the origin.
                 bx, by, bz = wet * gx, wet * gy, wet * gz

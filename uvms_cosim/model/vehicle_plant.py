@@ -15,7 +15,8 @@ State x = (p, q, nu): 13 floats (``vehicle.py``).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from functools import partial
 
 import numpy as np
 
@@ -83,16 +84,16 @@ class VehiclePlant:
                *(float(v) for v in bias)]
         if self._now is None or self._now[0] != key:
             load, load_bias = self.load(key[19:40], key[40:])
-            self._now = (key, self._rates(x, key[13:19], self.model.mass + load,
-                                          load_bias.tolist())[1])
+            solve = partial(np.linalg.solve, self.model.mass + load)
+            self._now = (key, self._rates(x, key[13:19], solve, load_bias.tolist())[1])
         return np.array(self._now[1])
 
-    def _rates(self, x: list[float], tau: list[float], mass: FloatArray,
+    def _rates(self, x: list[float], tau: list[float], solve: Callable,
                load_bias: list[float]) -> tuple[list[float], list[float]]:
-        """(eta_dot, nu_dot) for the state x with the load (mass matrix, its bias)."""
+        """(eta_dot, nu_dot) for the state x with the load: ``solve`` maps a right-hand
+        side to nu_dot (the mass matrix with the arm's inertia), and its bias."""
         eta_dot, rhs = self.model.terms(x, tau)
-        rhs = np.array([r - b for r, b in zip(rhs, load_bias)])
-        return eta_dot, np.linalg.solve(mass, rhs).tolist()
+        return eta_dot, solve(np.array([r - b for r, b in zip(rhs, load_bias)])).tolist()
 
     def step(self, t: float, h: float, tau: Sequence[float], inertia: Sequence[float],
              bias: Sequence[float]) -> None:
@@ -123,13 +124,19 @@ class VehiclePlant:
             slope = [(a - b) / (t - t0) for a, b in zip(now, then)]
             inertia1, bias1 = self.load(slope[:21], slope[21:])
             bias1 = bias1.tolist()
+        else:  # the interface held (the first step): one matrix for every stage
+            held = (np.linalg.inv(mass0).dot, bias0)
 
-        def load_at(s: float) -> tuple[FloatArray, list[float]]:
+        def load_at(s: float, inverse: bool = False) -> tuple[Callable, list[float]]:
+            # (solve, bias) of the stage at s; two stages share the middle's matrix,
+            # whose inverse then costs less than two solves.
             if not moving:
-                return mass0, bias0
-            return mass0 + s * inertia1, [a + s * b for a, b in zip(bias0, bias1)]
+                return held
+            mass = mass0 + s * inertia1
+            solve = np.linalg.inv(mass).dot if inverse else partial(np.linalg.solve, mass)
+            return solve, [a + s * b for a, b in zip(bias0, bias1)]
 
-        def f(x: list[float], load: tuple[FloatArray, list[float]]) -> list[float]:
+        def f(x: list[float], load: tuple[Callable, list[float]]) -> list[float]:
             eta_dot, nu_dot = rates(x, tau, *load)
             return eta_dot + nu_dot
 
@@ -139,11 +146,11 @@ class VehiclePlant:
         x = [float(v) for v in self.x]
         for j in range(n):
             s = j * hs
-            start, mid = load_at(s), load_at(s + hh)
             if j == 0 and self._now is not None and self._now[0] == [*x, *tau, *now]:
                 k1 = terms(x, None)[0] + self._now[1]  # the output's nu_dot at t
             else:
-                k1 = f(x, start)
+                k1 = f(x, load_at(s))
+            mid = load_at(s + hh, inverse=True)
             k2 = f([a + hh * b for a, b in zip(x, k1)], mid)
             k3 = f([a + hh * b for a, b in zip(x, k2)], mid)
             k4 = f([a + hs * b for a, b in zip(x, k3)], load_at(s + hs))
