@@ -189,3 +189,27 @@ def test_states_round_trip_and_restore_the_future():
         arm.set_state([0.0] * 3)
     with pytest.raises(ValueError, match="must have 43 values, got 3"):
         vehicle.set_state([0.0] * 3)
+
+
+def test_asking_for_the_acceleration_does_not_change_the_step():
+    """The step reuses the acceleration output for its first stage only when that was
+    asked for the same state and inputs: with other inputs, or not asked at all, the
+    steps agree (up to the solve's round-off), over held and extrapolated interfaces."""
+    rng = np.random.default_rng(20261220)
+    vp = VEHICLE_PRESETS["bluerov2-heavy"]
+    mount = MountParameters(position=(0.2, 0.0, -0.12), rpy=(0.3, 0.1, 0.0))
+    plants = [VehiclePlant(vp, mount, rpy0=(0.1, -0.2, 0.3)) for _ in range(3)]
+    for k in range(4):
+        lam = rng.normal(size=(6, 6)) * 0.3
+        inertia = pack_symmetric(lam @ lam.T)
+        bias, tau = list(rng.normal(size=6)), list(rng.normal(size=6) * 5.0)
+        asked = plants[0].acceleration(tau, inertia, bias)
+        model = plants[0].model
+        np.testing.assert_allclose(asked, model.acceleration(
+            plants[0].x, tau, *plants[0].load(inertia, bias)), rtol=1e-14, atol=1e-14)
+        plants[1].acceleration(list(rng.normal(size=6)), inertia, bias)  # other thrust
+        for plant in plants:
+            plant.step(k * 0.01, 0.01, tau, inertia, bias)
+        ref = plants[2].x
+        for plant in plants[:2]:
+            np.testing.assert_allclose(plant.x, ref, rtol=1e-13, atol=1e-15)

@@ -58,8 +58,9 @@ class VehiclePlant:
         self.time = 0.0
         self.x = self._x0.copy()
         self._previous: tuple[float, list[float]] | None = None
-        # ((state, tau, interface), nu_dot) of the last acceleration asked for.
-        self._now: tuple[list[float], list[float]] | None = None
+        # ((state, tau, interface), nu_dot, mass matrix with the load, the load's bias)
+        # of the last acceleration asked for.
+        self._now: tuple | None = None
 
     def reset(self, time: float = 0.0) -> None:
         """Return to the start pose, at rest, at ``time`` (s)."""
@@ -84,8 +85,9 @@ class VehiclePlant:
                *(float(v) for v in bias)]
         if self._now is None or self._now[0] != key:
             load, load_bias = self.load(key[19:40], key[40:])
-            solve = partial(np.linalg.solve, self.model.mass + load)
-            self._now = (key, self._rates(x, key[13:19], solve, load_bias.tolist())[1])
+            mass, load_bias = self.model.mass + load, load_bias.tolist()
+            nu_dot = self._rates(x, key[13:19], partial(np.linalg.solve, mass), load_bias)[1]
+            self._now = (key, nu_dot, mass, load_bias)
         return np.array(self._now[1])
 
     def _rates(self, x: list[float], tau: list[float], solve: Callable,
@@ -114,9 +116,15 @@ class VehiclePlant:
         now = [*(float(v) for v in inertia), *(float(v) for v in bias)]
         model = self.model
         terms, rates = model.terms, self._rates
-        # The load is linear in the interface: its value and its rate at the body origin.
-        inertia0, bias0 = self.load(now[:21], now[21:])
-        mass0, bias0 = model.mass + inertia0, bias0.tolist()
+        # The load is linear in the interface: its value and its rate at the body origin
+        # (the value as the output's acceleration had it, when it was asked for now).
+        x = [float(v) for v in self.x]
+        cached = self._now is not None and self._now[0] == [*x, *tau, *now]
+        if cached:
+            _, nu_dot0, mass0, bias0 = self._now
+        else:
+            inertia0, bias0 = self.load(now[:21], now[21:])
+            mass0, bias0 = model.mass + inertia0, bias0.tolist()
         previous = self._previous
         moving = previous is not None and previous[0] < t
         if moving:
@@ -143,11 +151,10 @@ class VehiclePlant:
         n = max(1, math.ceil(h / self.max_step - 1e-9))
         hs = h / n
         hh, h6 = 0.5 * hs, hs / 6.0
-        x = [float(v) for v in self.x]
         for j in range(n):
             s = j * hs
-            if j == 0 and self._now is not None and self._now[0] == [*x, *tau, *now]:
-                k1 = terms(x, None)[0] + self._now[1]  # the output's nu_dot at t
+            if j == 0 and cached:
+                k1 = terms(x, None)[0] + nu_dot0  # the output's nu_dot at t
             else:
                 k1 = f(x, load_at(s))
             mid = load_at(s + hh, inverse=True)
