@@ -4,7 +4,8 @@ Runs ``uvms-cosim run scenarios/uvms-rexrov-nn.toml --no-figures --quiet`` (10 s
 1 ms through the five FMUs) ``--repeats`` times after one untimed run that builds the
 FMUs into the ``--fmu-dir`` folder, and prints the best real-time factor of the run
 (``metrics.json``: simulated time over the master's wall time) and of the whole
-command (start-up included), with their ratios to the target 2.
+command (start-up included; in wall and in CPU time), with their ratios to the
+target 2.
 
 Then the per-model breakdown: the scenario's cores (``uvms_cosim.fmi.components``,
 without FMI) driven in process in the master's Gauss-Seidel order, each call timed:
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -37,15 +39,19 @@ PHASES = ("arm step", "mount interface", "vehicle acceleration", "vehicle step",
           "station keeping", "controller")
 
 
-def run_command(fmu_dir: Path, out: Path) -> tuple[float, float]:
-    """(real-time factor of the run from metrics.json, wall time of the command in s)."""
+def run_command(fmu_dir: Path, out: Path) -> tuple[float, float, float]:
+    """(real-time factor of the run from metrics.json, wall and CPU time of the whole
+    command in s)."""
     command = [sys.executable, "-m", "uvms_cosim", "run", str(SCENARIO), "--no-figures",
                "--quiet", "--fmu-dir", str(fmu_dir), "--out", str(out), "--force"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(command, check=True, capture_output=True)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     metrics = json.loads((out / "metrics.json").read_text())
-    return float(metrics["realtime_factor"]), wall
+    return float(metrics["realtime_factor"]), wall, cpu
 
 
 def scenario_cores(fmu_dir: Path) -> dict:
@@ -121,14 +127,18 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(tmp) / "run"
         run_command(fmu_dir, out)  # builds the FMUs; not timed
         runs = [run_command(fmu_dir, out) for _ in range(args.repeats)]
-        factor = max(r for r, _ in runs)
-        wall = min(w for _, w in runs)
+        factor = max(r for r, _, _ in runs)
+        wall = min(w for _, w, _ in runs)
+        cpu = min(c for _, _, c in runs)
         print(f"coupled NN run through the FMUs ({SCENARIO.name}, 10 s at 1 ms), "
               f"best of {args.repeats}")
         print(f"  real-time factor (run)      {factor:6.2f}   {factor / TARGET:5.2f} x the "
               f"target {TARGET:g}")
-        print(f"  whole command               {wall:6.2f} s  real-time factor "
+        print(f"  whole command, wall         {wall:6.2f} s  real-time factor "
               f"{10.0 / wall:5.2f}   {10.0 / wall / TARGET:5.2f} x the target")
+        # CPU time moves less with the load of a shared machine than wall time.
+        print(f"  whole command, CPU          {cpu:6.2f} s  real-time factor "
+              f"{10.0 / cpu:5.2f}   {10.0 / cpu / TARGET:5.2f} x the target")
 
         cores = scenario_cores(fmu_dir)
     step = 1e-3
