@@ -34,18 +34,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .arm import ArmModel
-from .divergence import DivergenceError
+from .arm import ArmModel, end_effector_position
+from .divergence import DivergenceError, all_finite, first_non_finite
 from .moving_base import Mount, MountDynamics, MovingBaseArm
 from .parameters import MountParameters, PlantParameters
 from .plant import STATE_NAMES
-from .spatial import (
-    FloatArray,
-    cross,
-    pack_symmetric,
-    quaternion_rate,
-    quaternion_to_rotation,
-)
+from .spatial import FloatArray
 
 
 class MovingBasePlant:
@@ -72,14 +66,16 @@ class MovingBasePlant:
             raise ValueError(f"plant.current must be 3 finite values, got {tuple(current)}")
         mp = p.motor
         self._km, self._b = np.array(mp.Km), np.array(p.arm.b)
-        self._r, self._k, self._l = np.array(mp.R), np.array(mp.K), np.array(mp.L)
+        self._motor = tuple(tuple(float(v) for v in values)
+                            for values in (mp.Km, p.arm.b, mp.R, mp.K, mp.L))
+        self._gravity = float(p.arm.gravity)
+        self._current = tuple(float(v) for v in self.current)
         self.time = 0.0
         self.x: list[float] = []
-        self.base: FloatArray | None = None
+        self.base: list[float] | None = None
         self._cache: tuple | None = None
-        self._previous: tuple[float, FloatArray] | None = None
-        self._ee: tuple[list[float], FloatArray] | None = None
-        self._impulse = np.zeros(6)
+        self._previous: tuple[float, list[float]] | None = None
+        self._impulse = [0.0] * 6
         self.reset()
 
     def reset(self, time: float = 0.0) -> None:
@@ -90,34 +86,48 @@ class MovingBasePlant:
         self.base = None
         self._cache = None
         self._previous = None
-        self._impulse = np.zeros(6)
+        self._impulse = [0.0] * 6
 
     # ------------------------------------------------------------------ dynamics
     def joint_torques(self, x: Sequence[float]) -> FloatArray:
         """Km I - b dq, (3,), N m."""
         return self._km * np.asarray(x[6:9]) - self._b * np.asarray(x[3:6])
 
-    def _dynamics(self, x: Sequence[float], base: FloatArray) -> MountDynamics:
-        motion = self.mount.base_motion(base[:4], base[4:], self.arm.params.gravity,
-                                        self.current)
-        return self.arm.mount_dynamics(x[0:3], x[3:6], self.joint_torques(x), motion)
+    def _interface_floats(self, x: Sequence[float], base: Sequence[float]) -> tuple:
+        """(Lambda's rows, b) at frame 0 for the plant state x and the base copy."""
+        twist, gravity, current = self.mount.motion_floats(base[:4], base[4:], self._gravity,
+                                                           self._current)
+        (km1, km2, km3), (f1, f2, f3), *_ = self._motor
+        tau = (km1 * x[6] - f1 * x[3], km2 * x[7] - f2 * x[4], km3 * x[8] - f3 * x[5])
+        return self.arm.mount_floats(x[0:3], x[3:6], tau, twist, gravity, current)
 
     def derivative(self, z: FloatArray, u: FloatArray, nu_dot: FloatArray) -> FloatArray:
         """d/dt of z = (q, dq, I, quaternion, nu), (19,), for the vehicle's nu_dot."""
-        x, base = z[:9], z[9:]
-        motion = self.mount.base_motion(base[:4], base[4:], self.arm.params.gravity,
-                                        self.current)
-        q = x[0:3]
-        b1, b2, b3 = self.arm.bias_torques(q, x[3:6], motion, self.mount.transform @ nu_dot)
-        t1, t2, t3 = self.joint_torques(x)
-        r1, r2, r3 = t1 - b1, t2 - b2, t3 - b3
+        return np.array(self._rates([float(v) for v in z], [float(v) for v in u],
+                                    [float(v) for v in nu_dot]))
+
+    def _rates(self, z: list[float], u, nu_dot) -> list[float]:
+        # On floats: the plant's RK4 runs this four times per step.
+        q1, q2, q3, w1, w2, w3, i1, i2, i3, qw, qx, qy, qz = z[:13]
+        nu = z[13:19]
+        mount = self.mount
+        twist, gravity, current = mount.motion_floats((qw, qx, qy, qz), nu, self._gravity,
+                                                      self._current)
+        (b1, b2, b3), _ = self.arm.recursion((q1, q2, q3), (w1, w2, w3), twist,
+                                             mount.to_frame0(nu_dot), gravity, current)
+        (km1, km2, km3), (f1, f2, f3), (r1_, r2_, r3_), (k1, k2, k3), (l1, l2, l3) = self._motor
+        r1, r2, r3 = km1 * i1 - f1 * w1 - b1, km2 * i2 - f2 * w2 - b2, km3 * i3 - f3 * w3 - b3
         # H(q) is the fixed base's (the base's motion enters the bias only): its closed
         # form, block diagonal, solved by hand.
-        (m11, _, _), (_, m22, m23), (_, _, m33) = self._joint_inertia.mass_matrix(q)
+        m11, m22, m23, m33 = self._joint_inertia._configuration_terms(q2, q3)[3:7]
         det = m22 * m33 - m23 * m23
-        ddq = np.array([r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det])
-        di = (u - self._r * x[6:9] - self._k * x[3:6]) / self._l
-        return np.concatenate([x[3:6], ddq, di, quaternion_rate(base[:4], base[7:]), nu_dot])
+        p, q, r = nu[3:6]
+        return [w1, w2, w3, r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det,
+                (u[0] - r1_ * i1 - k1 * w1) / l1, (u[1] - r2_ * i2 - k2 * w2) / l2,
+                (u[2] - r3_ * i3 - k3 * w3) / l3,
+                0.5 * (-qx * p - qy * q - qz * r), 0.5 * (qw * p + qy * r - qz * q),
+                0.5 * (qw * q + qz * p - qx * r), 0.5 * (qw * r + qx * q - qy * p),
+                *nu_dot]
 
     def step(self, t: float, h: float, u_e: Sequence[float], quaternion: Sequence[float],
              nu: Sequence[float], nu_dot: Sequence[float],
@@ -134,45 +144,53 @@ class MovingBasePlant:
         """
         if not h > 0.0:
             raise ValueError(f"step size must be > 0, got {h}")
-        u = np.asarray(u_e, dtype=float)
-        acc = np.asarray(nu_dot, dtype=float)
-        slope = np.zeros(6)
+        u = [float(v) for v in u_e]
+        acc = [float(v) for v in nu_dot]
+        slope = [0.0] * 6
         if self._previous is not None and self._previous[0] < t:
-            slope = (acc - self._previous[1]) / (t - self._previous[0])
-        z = np.concatenate([self.x, _unit(quaternion), np.asarray(nu, dtype=float)])
+            t0, acc0 = self._previous
+            slope = [(a - b) / (t - t0) for a, b in zip(acc, acc0)]
+        z = [*self.x, *_unit(quaternion), *(float(v) for v in nu)]
         n = max(1, math.ceil(h / self.params.max_step - 1e-9))
         hs = h / n
-        f = self.derivative
+        hh, h6 = 0.5 * hs, hs / 6.0
+        f = self._rates
         # The external impulse needs the base's position too: integrated alongside,
         # with the same stages, only while water or weight act on the arm.
-        p = np.asarray(position, dtype=float) if self._has_external_forces() else None
-        impulse = np.zeros(6)
+        p = [float(v) for v in position] if self._has_external_forces() else None
+        impulse = [0.0] * 6
         try:
             for j in range(n):
                 s = j * hs
-                a1, a2, a4 = acc + slope * s, acc + slope * (s + 0.5 * hs), acc + slope * (s + hs)
-                z2 = z + 0.5 * hs * (k1 := f(z, u, a1))
-                z3 = z + 0.5 * hs * (k2 := f(z2, u, a2))
-                z4 = z + hs * (k3 := f(z3, u, a2))
-                k4 = f(z4, u, a4)
+                start = [a + b * s for a, b in zip(acc, slope)]
+                mid = [a + b * (s + hh) for a, b in zip(acc, slope)]
+                end = [a + b * (s + hs) for a, b in zip(acc, slope)]
+                k1 = f(z, u, start)
+                k2 = f(z2 := [a + hh * b for a, b in zip(z, k1)], u, mid)
+                k3 = f(z3 := [a + hh * b for a, b in zip(z, k2)], u, mid)
+                k4 = f(z4 := [a + hs * b for a, b in zip(z, k3)], u, end)
                 if p is not None:
-                    e1, v1 = self._external(z, k1, a1, p)
-                    e2, v2 = self._external(z2, k2, a2, p + 0.5 * hs * v1)
-                    e3, v3 = self._external(z3, k3, a2, p + 0.5 * hs * v2)
-                    e4, v4 = self._external(z4, k4, a4, p + hs * v3)
-                    impulse += (hs / 6.0) * (e1 + 2.0 * (e2 + e3) + e4)
-                    p = p + (hs / 6.0) * (v1 + 2.0 * (v2 + v3) + v4)
-                z = z + (hs / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-                z[9:13] /= np.linalg.norm(z[9:13])
-        except (ValueError, OverflowError, np.linalg.LinAlgError) as exc:
+                    e1, v1 = self._external(z, k1, start, p)
+                    e2, v2 = self._external(z2, k2, mid, [a + hh * b for a, b in zip(p, v1)])
+                    e3, v3 = self._external(z3, k3, mid, [a + hh * b for a, b in zip(p, v2)])
+                    e4, v4 = self._external(z4, k4, end, [a + hs * b for a, b in zip(p, v3)])
+                    impulse = [i + h6 * (a + 2.0 * (b + c) + d)
+                               for i, a, b, c, d in zip(impulse, e1, e2, e3, e4)]
+                    p = [a + h6 * (b + 2.0 * (c + d) + e)
+                         for a, b, c, d, e in zip(p, v1, v2, v3, v4)]
+                z = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(z, k1, k2, k3, k4)]
+                qw, qx, qy, qz = z[9:13]
+                norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+                z[9:13] = qw / norm, qx / norm, qy / norm, qz / norm
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:
             raise DivergenceError(f"the arm's state stopped being finite during the step "
                                   f"({exc}): the coupled system diverged") from exc
-        if not np.all(np.isfinite(z)):
-            bad = STATE_NAMES[int(np.argmin(np.isfinite(z[:9])))] if not np.all(
-                np.isfinite(z[:9])) else "the base copy"
+        if not all_finite(z):
+            bad = (first_non_finite(STATE_NAMES, z[:9]) if not all_finite(z[:9])
+                   else "the base copy")
             raise DivergenceError(f"the arm's state is not finite after the step ({bad}): "
                                   "the coupled system diverged")
-        self.x = [float(v) for v in z[:9]]
+        self.x = z[:9]
         self.base = z[9:]
         self.time = t + h
         self._cache = None
@@ -181,76 +199,111 @@ class MovingBasePlant:
 
     # ------------------------------------------------------------------ momentum exchange
     def _has_external_forces(self) -> bool:
-        return bool(self.params.arm.hydrodynamics) or self.arm.params.gravity != 0.0
+        return bool(self.params.arm.hydrodynamics) or self._gravity != 0.0
 
-    def _external(self, z: FloatArray, k: FloatArray, nu_dot: FloatArray, position: FloatArray
-                  ) -> tuple[FloatArray, FloatArray]:
-        """At an RK4 stage: (the water's and the weight's wrench on the arm in the world
-        about its origin (6,), the base position's rate (3,))."""
+    def _external(self, z: list[float], k: list[float], nu_dot: list[float],
+                  position: list[float]) -> tuple[list[float], list[float]]:
+        """At an RK4 stage: (the water's and the weight's wrench on the arm in world axes
+        about the world origin (6 floats), the base position's rate (3 floats))."""
         quat, nu = z[9:13], z[13:19]
-        motion = self.mount.base_motion(quat, nu, self.arm.params.gravity, self.current)
-        f0 = self.arm.external_wrench(z[0:3], z[3:6], k[3:6], motion,
-                                      self.mount.transform @ nu_dot)
-        rot_v = quaternion_to_rotation(quat)
-        rot0 = rot_v @ self.mount.rotation
-        lin = rot0 @ np.array(f0[:3])
-        ang = rot0 @ np.array(f0[3:]) + cross(position + rot_v @ self.mount.position, lin)
-        return np.concatenate([lin, ang]), rot_v @ nu[:3]
+        mount = self.mount
+        twist, gravity, current = mount.motion_floats(quat, nu, self._gravity, self._current)
+        fx, fy, fz, mx, my, mz = self.arm.recursion(
+            z[0:3], z[3:6], twist, mount.to_frame0(nu_dot), gravity, current, ddq=k[3:6],
+            external=True)[2]
+        # Frame 0 to the body (R_m, p_m), then the body to the world (R(q), p).
+        m00, m01, m02, m10, m11, m12, m20, m21, m22 = mount.rotation_floats
+        bx, by, bz = (m00 * fx + m01 * fy + m02 * fz, m10 * fx + m11 * fy + m12 * fz,
+                      m20 * fx + m21 * fy + m22 * fz)
+        px, py, pz = mount.position_floats
+        cx, cy, cz = (m00 * mx + m01 * my + m02 * mz + py * bz - pz * by,
+                      m10 * mx + m11 * my + m12 * mz + pz * bx - px * bz,
+                      m20 * mx + m21 * my + m22 * mz + px * by - py * bx)
+        w, qx, qy, qz = quat
+        r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - w * qz), \
+            2.0 * (qx * qz + w * qy)
+        r10, r11, r12 = 2.0 * (qx * qy + w * qz), 1.0 - 2.0 * (qx * qx + qz * qz), \
+            2.0 * (qy * qz - w * qx)
+        r20, r21, r22 = 2.0 * (qx * qz - w * qy), 2.0 * (qy * qz + w * qx), \
+            1.0 - 2.0 * (qx * qx + qy * qy)
+        lx = r00 * bx + r01 * by + r02 * bz
+        ly = r10 * bx + r11 * by + r12 * bz
+        lz = r20 * bx + r21 * by + r22 * bz
+        ox, oy, oz = position
+        vx, vy, vz = nu[0:3]
+        return ([lx, ly, lz, r00 * cx + r01 * cy + r02 * cz + oy * lz - oz * ly,
+                 r10 * cx + r11 * cy + r12 * cz + oz * lx - ox * lz,
+                 r20 * cx + r21 * cy + r22 * cz + ox * ly - oy * lx],
+                [r00 * vx + r01 * vy + r02 * vz, r10 * vx + r11 * vy + r12 * vz,
+                 r20 * vx + r21 * vy + r22 * vz])
 
     def momentum_interface(self) -> list[float]:
         """The 21 packed values of the locked rigid inertia at frame 0, the 6 of the
         relative momentum there (both from the state) and the 6 of the external
         impulse over the last step (world, about its origin), 33 floats."""
-        q, dq = self.x[0:3], self.x[3:6]
-        locked, relative = self.arm.rigid_momentum_map(q, dq)
-        return [*pack_symmetric(locked), *(float(v) for v in relative),
-                *(float(v) for v in self._impulse)]
+        locked, relative = self.arm.rigid_momentum_map(self.x[0:3], self.x[3:6])
+        return [*(locked[i][j] for i in range(6) for j in range(i, 6)), *relative,
+                *self._impulse]
 
     # ------------------------------------------------------------------ outputs
     def _base_now(self, quaternion: Sequence[float], nu: Sequence[float]) -> FloatArray:
         if self.base is not None:
             return self.base
-        return np.concatenate([_unit(quaternion), np.asarray(nu, dtype=float)])
+        return [*_unit(quaternion), *(float(v) for v in nu)]
 
     def mount_dynamics(self, quaternion: Sequence[float], nu: Sequence[float]
                        ) -> MountDynamics:
         """The arm seen from its mount now; the inputs are used only before the first
         step (afterwards the plant's own copy of the base)."""
+        lam, bias, free, coupling = self._interface(quaternion, nu)[1]
+        return MountDynamics(inertia=np.array(lam), bias=np.array(bias),
+                             free_acceleration=np.array(free), coupling=np.array(coupling))
+
+    def _interface(self, quaternion: Sequence[float], nu: Sequence[float]) -> tuple:
+        # (key, mount floats, packed interface): the outputs read it twice per
+        # communication point, for the mount interface and the interaction wrench.
         base = self._base_now(quaternion, nu)
         key = tuple(base)
         if self._cache is None or self._cache[0] != key:
-            self._cache = (key, self._dynamics(self.x, base))
-        return self._cache[1]
+            dyn = self._interface_floats(self.x, base)
+            rows = dyn[0]
+            packed = [rows[i][j] for i in range(6) for j in range(i, 6)]
+            self._cache = (key, dyn, [*packed, *dyn[1]])
+        return self._cache
 
     def mount_interface(self, quaternion: Sequence[float], nu: Sequence[float]
                         ) -> list[float]:
         """The 21 packed values of Lambda and the 6 of b (frame 0), 27 floats."""
-        dyn = self.mount_dynamics(quaternion, nu)
-        return [*pack_symmetric(dyn.inertia), *(float(v) for v in dyn.bias)]
+        return list(self._interface(quaternion, nu)[2])
 
     def interaction_wrench(self, quaternion: Sequence[float], nu: Sequence[float],
                            nu_dot: Sequence[float]) -> list[float]:
         """The wrench the arm exerts on the vehicle at frame 0, -(Lambda A0 + b), (6,)."""
-        dyn = self.mount_dynamics(quaternion, nu)
-        acc0 = self.mount.transform @ np.asarray(nu_dot, dtype=float)
-        return [float(v) for v in -dyn.base_wrench(acc0)]
+        _, (rows, bias, _, _), _ = self._interface(quaternion, nu)
+        a1, a2, a3, a4, a5, a6 = self.mount.to_frame0([float(v) for v in nu_dot])
+        return [-(r1 * a1 + r2 * a2 + r3 * a3 + r4 * a4 + r5 * a5 + r6 * a6 + b)
+                for (r1, r2, r3, r4, r5, r6), b in zip(rows, bias)]
 
     def end_effector(self) -> list[float]:
         """End-effector position in frame 0, (3,), m."""
-        return [float(v) for v in self._end_effector()]
-
-    def _end_effector(self) -> FloatArray:
-        # Read twice per communication point (frame 0 and world): once per state.
-        if self._ee is None or self._ee[0] != self.x:
-            self._ee = (list(self.x), self.arm.end_effector(self.x[0:3]))
-        return self._ee[1]
+        return list(end_effector_position(self.x[0:3], self.arm.lengths))
 
     def end_effector_world(self, position: Sequence[float], quaternion: Sequence[float]
                            ) -> list[float]:
         """The end effector in the world for the vehicle's position and attitude, (3,), m."""
-        rot = quaternion_to_rotation(_unit(quaternion))
-        local = self.mount.position + self.mount.rotation @ self._end_effector()
-        return [float(v) for v in np.asarray(position, dtype=float) + rot @ local]
+        x, y, z = end_effector_position(self.x[0:3], self.arm.lengths)
+        (px, py, pz), r = self.mount.position_floats, self.mount.rotation_floats
+        # In the body frame: the mount's position plus its rotation times the point.
+        bx = px + r[0] * x + r[1] * y + r[2] * z
+        by = py + r[3] * x + r[4] * y + r[5] * z
+        bz = pz + r[6] * x + r[7] * y + r[8] * z
+        qw, qx, qy, qz = _unit(quaternion)
+        return [float(position[0]) + (1.0 - 2.0 * (qy * qy + qz * qz)) * bx
+                + 2.0 * (qx * qy - qw * qz) * by + 2.0 * (qx * qz + qw * qy) * bz,
+                float(position[1]) + 2.0 * (qx * qy + qw * qz) * bx
+                + (1.0 - 2.0 * (qx * qx + qz * qz)) * by + 2.0 * (qy * qz - qw * qx) * bz,
+                float(position[2]) + 2.0 * (qx * qz - qw * qy) * bx
+                + 2.0 * (qy * qz + qw * qx) * by + (1.0 - 2.0 * (qx * qx + qy * qy)) * bz]
 
     # ------------------------------------------------------------------ state
     def get_state(self) -> tuple[float, ...]:
@@ -269,16 +322,16 @@ class MovingBasePlant:
             raise ValueError(f"moving-base plant state must have 35 values, got {len(state)}")
         self.time = float(state[0])
         self.x = [float(v) for v in state[1:10]]
-        self.base = np.array(state[11:21], dtype=float) if state[10] else None
-        self._previous = ((float(state[22]), np.array(state[23:29], dtype=float))
+        self.base = [float(v) for v in state[11:21]] if state[10] else None
+        self._previous = ((float(state[22]), [float(v) for v in state[23:29]])
                           if state[21] else None)
-        self._impulse = np.array(state[29:35], dtype=float)
+        self._impulse = [float(v) for v in state[29:35]]
         self._cache = None
 
 
-def _unit(quaternion: Sequence[float]) -> FloatArray:
-    q = np.asarray(quaternion, dtype=float)
-    norm = float(np.linalg.norm(q))
+def _unit(quaternion: Sequence[float]) -> list[float]:
+    w, x, y, z = (float(c) for c in quaternion)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
     if not norm > 0.0:
-        raise ValueError(f"base quaternion must be non-zero, got {tuple(q)}")
-    return q / norm
+        raise ValueError(f"base quaternion must be non-zero, got {(w, x, y, z)}")
+    return [w / norm, x / norm, y / norm, z / norm]

@@ -23,11 +23,12 @@ State x = (p, q, nu): 13 floats (``vehicle.py``).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from functools import partial
 
 import numpy as np
 
-from .divergence import DivergenceError
+from .divergence import DivergenceError, all_finite, first_non_finite
 from .moving_base import Mount
 from .parameters import MountParameters, VehicleParameters
 from .spatial import (
@@ -71,9 +72,14 @@ class VehiclePlant:
                                    rotation_to_quaternion(rpy_to_rotation(rpy0)), np.zeros(6)])
         self.time = 0.0
         self.x = self._x0.copy()
-        self._previous: tuple[float, FloatArray] | None = None
+        self._previous: tuple[float, list[float]] | None = None
+        # ((state, tau, interface), nu_dot, mass matrix with the load, the load's bias)
+        # of the last acceleration asked for.
+        self._now: tuple | None = None
+        # The momentum exchange: T at the last communication point, the vehicle's own
+        # external impulse since, and (key, T now, x with the balanced nu).
         self._total: FloatArray | None = None
-        self._own_impulse = np.zeros(6)
+        self._own_impulse = [0.0] * 6
         self._exchanged: tuple | None = None
 
     def reset(self, time: float = 0.0) -> None:
@@ -81,8 +87,9 @@ class VehiclePlant:
         self.time = float(time)
         self.x = self._x0.copy()
         self._previous = None
+        self._now = None
         self._total = None
-        self._own_impulse = np.zeros(6)
+        self._own_impulse = [0.0] * 6
         self._exchanged = None
 
     def load(self, inertia: Sequence[float], bias: Sequence[float]
@@ -96,8 +103,23 @@ class VehiclePlant:
                      bias: Sequence[float], state: FloatArray | None = None) -> FloatArray:
         """nu_dot now, for the thrust wrench tau (body axes, about the body origin) and
         the arm's mount interface, (6,); ``state`` in place of x (:meth:`exchanged_state`)."""
-        x = self.x if state is None else state
-        return self.model.acceleration(x, tau, *self.load(inertia, bias))
+        x = [float(v) for v in (self.x if state is None else state)]
+        key = [*x, *(float(v) for v in tau), *(float(v) for v in inertia),
+               *(float(v) for v in bias)]
+        if self._now is None or self._now[0] != key:
+            load, load_bias = self.load(key[19:40], key[40:])
+            mass, load_bias = self.model.mass + load, load_bias.tolist()
+            nu_dot = self._rates(x, key[13:19], partial(np.linalg.solve, mass), load_bias)[1]
+            self._now = (key, nu_dot, mass, load_bias)
+        return np.array(self._now[1])
+
+    def _rates(self, x: list[float], tau: list[float], solve: Callable,
+               load_bias: list[float]) -> tuple[list[float], list[float], list[float]]:
+        """(eta_dot, nu_dot, the right-hand side without the load) for the state x with
+        the load: ``solve`` maps a right-hand side to nu_dot (the mass matrix with the
+        arm's inertia), and its bias."""
+        eta_dot, rhs = self.model.terms(x, tau)
+        return eta_dot, solve(np.array([r - b for r, b in zip(rhs, load_bias)])).tolist(), rhs
 
     # ------------------------------------------------------------------ momentum exchange
     def exchanged_state(self, locked: Sequence[float], momentum: Sequence[float],
@@ -125,7 +147,8 @@ class VehiclePlant:
         """T now: carried over from the last communication point plus the two external
         impulses of the step; at the first point, that of x and the arm's state."""
         if self._total is not None:
-            return self._total + self._own_impulse + np.asarray(arm_impulse, dtype=float)
+            return self._total + np.array(self._own_impulse) + np.asarray(arm_impulse,
+                                                                           dtype=float)
         tx = self.mount.transform
         nu = self.x[7:13]
         body = (self.model.rigid_mass @ nu
@@ -152,6 +175,24 @@ class VehiclePlant:
         rot = quaternion_to_rotation(x[3:7])
         return np.concatenate([rot.T @ world[:3], rot.T @ (world[3:] - cross(x[:3], world[:3]))])
 
+    @staticmethod
+    def _world_floats(x: list[float], f: list[float]) -> list[float]:
+        """:meth:`_to_world` on floats, for the RK4 stages."""
+        px, py, pz, w, qx, qy, qz = x[:7]
+        fx, fy, fz, mx, my, mz = f
+        r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - w * qz), \
+            2.0 * (qx * qz + w * qy)
+        r10, r11, r12 = 2.0 * (qx * qy + w * qz), 1.0 - 2.0 * (qx * qx + qz * qz), \
+            2.0 * (qy * qz - w * qx)
+        r20, r21, r22 = 2.0 * (qx * qz - w * qy), 2.0 * (qy * qz + w * qx), \
+            1.0 - 2.0 * (qx * qx + qy * qy)
+        lx = r00 * fx + r01 * fy + r02 * fz
+        ly = r10 * fx + r11 * fy + r12 * fz
+        lz = r20 * fx + r21 * fy + r22 * fz
+        return [lx, ly, lz, r00 * mx + r01 * my + r02 * mz + py * lz - pz * ly,
+                r10 * mx + r11 * my + r12 * mz + pz * lx - px * lz,
+                r20 * mx + r21 * my + r22 * mz + px * ly - py * lx]
+
     def step(self, t: float, h: float, tau: Sequence[float], inertia: Sequence[float],
              bias: Sequence[float], locked: Sequence[float] | None = None,
              momentum: Sequence[float] | None = None,
@@ -171,51 +212,85 @@ class VehiclePlant:
         """
         if not h > 0.0:
             raise ValueError(f"step size must be > 0, got {h}")
-        total, x = None, self.x
-        if locked is not None and any(locked):
-            total, x = self._exchange(locked, momentum, arm_impulse)
-        now = np.concatenate([np.asarray(inertia, dtype=float), np.asarray(bias, dtype=float)])
-        slope = np.zeros(27)
-        if self._previous is not None and self._previous[0] < t:
-            slope = (now - self._previous[1]) / (t - self._previous[0])
-        tau = np.asarray(tau, dtype=float)
+        tau = [float(v) for v in tau]
+        now = [*(float(v) for v in inertia), *(float(v) for v in bias)]
         model = self.model
-        kinematics, acceleration = model.kinematics, model.acceleration
-        # The load is linear in the interface: its value and its rate at the body origin.
-        inertia0, bias0 = self.load(now[:21], now[21:])
-        inertia1, bias1 = self.load(slope[:21], slope[21:])
-
-        def f(x: FloatArray, s: float) -> FloatArray:
-            return np.concatenate([kinematics(x), acceleration(x, tau, inertia0 + s * inertia1,
-                                                               bias0 + s * bias1)])
-
-        # Without thrust, water or weight the impulse is zero: not summed.
+        terms, rates = model.terms, self._rates
+        total, start = None, self.x
+        if locked is not None and any(locked):
+            total, start = self._exchange(locked, momentum, arm_impulse)
+        # Without thrust, water or weight the vehicle's own impulse is zero: not summed.
         with_impulse = total is not None and model.has_external_forces(tau)
+        # The load is linear in the interface: its value and its rate at the body origin
+        # (the value as the output's acceleration had it, when it was asked for now).
+        x = [float(v) for v in start]
+        cached = self._now is not None and self._now[0] == [*x, *tau, *now]
+        if cached:
+            _, nu_dot0, mass0, bias0 = self._now
+        else:
+            inertia0, bias0 = self.load(now[:21], now[21:])
+            mass0, bias0 = model.mass + inertia0, bias0.tolist()
+        previous = self._previous
+        moving = previous is not None and previous[0] < t
+        if moving:
+            t0, then = previous
+            slope = [(a - b) / (t - t0) for a, b in zip(now, then)]
+            inertia1, bias1 = self.load(slope[:21], slope[21:])
+            bias1 = bias1.tolist()
+        else:  # the interface held (the first step): one matrix for every stage
+            held = (np.linalg.inv(mass0).dot, bias0)
 
-        def external(x: FloatArray, k: FloatArray) -> FloatArray:
-            return self._to_world(x, model.external_wrench(x, tau, k[7:13]))
+        def load_at(s: float, inverse: bool = False) -> tuple[Callable, list[float]]:
+            # (solve, bias) of the stage at s; two stages share the middle's matrix,
+            # whose inverse then costs less than two solves.
+            if not moving:
+                return held
+            mass = mass0 + s * inertia1
+            solve = np.linalg.inv(mass).dot if inverse else partial(np.linalg.solve, mass)
+            return solve, [a + s * b for a, b in zip(bias0, bias1)]
+
+        stages: list[list[float]] = []  # the external wrench (world) of each stage
+
+        def external(x: list[float], rhs: list[float], nu_dot: list[float]) -> None:
+            stages.append(self._world_floats(x, model.external_from_terms(x, rhs, nu_dot)))
+
+        def f(x: list[float], load: tuple[Callable, list[float]]) -> list[float]:
+            eta_dot, nu_dot, rhs = rates(x, tau, *load)
+            if with_impulse:
+                external(x, rhs, nu_dot)
+            return eta_dot + nu_dot
 
         n = max(1, math.ceil(h / self.max_step - 1e-9))
         hs = h / n
-        own = np.zeros(6)
+        hh, h6 = 0.5 * hs, hs / 6.0
+        own = [0.0] * 6
         for j in range(n):
             s = j * hs
-            x2 = x + 0.5 * hs * (k1 := f(x, s))
-            x3 = x + 0.5 * hs * (k2 := f(x2, s + 0.5 * hs))
-            x4 = x + hs * (k3 := f(x3, s + 0.5 * hs))
-            k4 = f(x4, s + hs)
+            stages.clear()
+            if j == 0 and cached:
+                k1 = terms(x, None)[0] + nu_dot0  # the output's nu_dot at t
+                if with_impulse:
+                    external(x, terms(x, tau)[1], nu_dot0)
+            else:
+                k1 = f(x, load_at(s))
+            mid = load_at(s + hh, inverse=True)
+            k2 = f([a + hh * b for a, b in zip(x, k1)], mid)
+            k3 = f([a + hh * b for a, b in zip(x, k2)], mid)
+            k4 = f([a + hs * b for a, b in zip(x, k3)], load_at(s + hs))
             if with_impulse:  # the same quadrature as the state's
-                own += (hs / 6.0) * (external(x, k1) + 2.0 * (external(x2, k2)
-                                     + external(x3, k3)) + external(x4, k4))
-            x = x + (hs / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-            x[3:7] /= np.linalg.norm(x[3:7])
-        if not np.all(np.isfinite(x)):
-            bad = STATE_NAMES[int(np.argmin(np.isfinite(x)))]
-            raise DivergenceError(f"the vehicle's state is not finite after the step ({bad}): "
-                                  "the coupled system diverged")
-        self.x = x
+                own = [o + h6 * (a + 2.0 * (b + c) + d) for o, a, b, c, d in zip(own, *stages)]
+            x = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+            qw, qx, qy, qz = x[3:7]
+            norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            x[3:7] = qw / norm, qx / norm, qy / norm, qz / norm
+        if not all_finite(x):
+            raise DivergenceError(f"the vehicle's state is not finite after the step "
+                                  f"({first_non_finite(STATE_NAMES, x)}): the coupled system "
+                                  "diverged")
+        self.x = np.array(x)
         self.time = t + h
         self._previous = (float(t), now)
+        self._now = None
         self._total = total
         self._own_impulse = own
         self._exchanged = None
@@ -247,8 +322,9 @@ class VehiclePlant:
             raise ValueError(f"vehicle state must have 56 values, got {len(state)}")
         self.time = float(state[0])
         self.x = np.array(state[1:14], dtype=float)
-        self._previous = ((float(state[15]), np.array(state[16:43], dtype=float))
+        self._previous = ((float(state[15]), [float(v) for v in state[16:43]])
                           if state[14] else None)
+        self._now = None
         self._total = np.array(state[44:50], dtype=float) if state[43] else None
-        self._own_impulse = np.array(state[50:56], dtype=float)
+        self._own_impulse = [float(v) for v in state[50:56]]
         self._exchanged = None
