@@ -39,7 +39,7 @@ from .divergence import DivergenceError, all_finite, first_non_finite
 from .moving_base import Mount, MountDynamics, MovingBaseArm
 from .parameters import MountParameters, PlantParameters
 from .plant import STATE_NAMES
-from .spatial import FloatArray
+from .spatial import FloatArray, rotation_floats
 
 
 class MovingBasePlant:
@@ -220,12 +220,7 @@ class MovingBasePlant:
                       m10 * mx + m11 * my + m12 * mz + pz * bx - px * bz,
                       m20 * mx + m21 * my + m22 * mz + px * by - py * bx)
         w, qx, qy, qz = quat
-        r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - w * qz), \
-            2.0 * (qx * qz + w * qy)
-        r10, r11, r12 = 2.0 * (qx * qy + w * qz), 1.0 - 2.0 * (qx * qx + qz * qz), \
-            2.0 * (qy * qz - w * qx)
-        r20, r21, r22 = 2.0 * (qx * qz - w * qy), 2.0 * (qy * qz + w * qx), \
-            1.0 - 2.0 * (qx * qx + qy * qy)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_floats(w, qx, qy, qz)
         lx = r00 * bx + r01 * by + r02 * bz
         ly = r10 * bx + r11 * by + r12 * bz
         lz = r20 * bx + r21 * by + r22 * bz

@@ -50,6 +50,14 @@ def quaternion_rate(quat: FloatArray, omega: FloatArray) -> FloatArray:
     )
 
 
+def rotation_floats(w: float, x: float, y: float, z: float) -> tuple[float, ...]:
+    """:func:`quaternion_to_rotation` of a unit quaternion on floats: its 9 entries row by
+    row (for the RK4 stages, where numpy's per-call cost would dominate)."""
+    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
 def rpy_to_rotation(rpy: FloatArray) -> FloatArray:
     """Rz(yaw) Ry(pitch) Rx(roll), (3, 3)."""
     roll, pitch, yaw = (float(a) for a in rpy)

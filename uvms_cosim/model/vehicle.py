@@ -23,6 +23,7 @@ from .spatial import (
     cross,
     quaternion_to_rotation,
     rigid_inertia,
+    rotation_floats,
 )
 
 
@@ -147,12 +148,7 @@ class VehicleModel:
         per-call cost would dominate.
         """
         _, _, _, w, qx, qy, qz, vx, vy, vz, p, q, r = x
-        r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - w * qz), \
-            2.0 * (qx * qz + w * qy)
-        r10, r11, r12 = 2.0 * (qx * qy + w * qz), 1.0 - 2.0 * (qx * qx + qz * qz), \
-            2.0 * (qy * qz - w * qx)
-        r20, r21, r22 = 2.0 * (qx * qz - w * qy), 2.0 * (qy * qz + w * qx), \
-            1.0 - 2.0 * (qx * qx + qy * qy)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_floats(w, qx, qy, qz)
         eta_dot = [r00 * vx + r01 * vy + r02 * vz, r10 * vx + r11 * vy + r12 * vz,
                    r20 * vx + r21 * vy + r22 * vz,
                    0.5 * (-qx * p - qy * q - qz * r), 0.5 * (w * p + qy * r - qz * q),

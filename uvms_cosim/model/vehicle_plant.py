@@ -35,6 +35,7 @@ from .spatial import (
     FloatArray,
     cross,
     quaternion_to_rotation,
+    rotation_floats,
     rotation_to_quaternion,
     rpy_to_rotation,
     unpack_symmetric,
@@ -180,12 +181,7 @@ class VehiclePlant:
         """:meth:`_to_world` on floats, for the RK4 stages."""
         px, py, pz, w, qx, qy, qz = x[:7]
         fx, fy, fz, mx, my, mz = f
-        r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - w * qz), \
-            2.0 * (qx * qz + w * qy)
-        r10, r11, r12 = 2.0 * (qx * qy + w * qz), 1.0 - 2.0 * (qx * qx + qz * qz), \
-            2.0 * (qy * qz - w * qx)
-        r20, r21, r22 = 2.0 * (qx * qz - w * qy), 2.0 * (qy * qz + w * qx), \
-            1.0 - 2.0 * (qx * qx + qy * qy)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_floats(w, qx, qy, qz)
         lx = r00 * fx + r01 * fy + r02 * fz
         ly = r10 * fx + r11 * fy + r12 * fz
         lz = r20 * fx + r21 * fy + r22 * fz
