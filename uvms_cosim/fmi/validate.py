@@ -1138,7 +1138,7 @@ def exit_code(reports: Sequence[FmuReport]) -> int:
 
 
 # --------------------------------------------------------------------------- output
-CONTRACT_HEADING = ("contract: this project's rules beyond FMI 2.0 (problems for "
+CONTRACT_HEADING = ("contract: this project's rules beyond the FMI standard (problems for "
                     "uvms-cosim FMUs, findings for other FMUs)")
 """The line that opens the contract checks in a report's table."""
 
