@@ -9,9 +9,11 @@ target 2.
 
 Then the per-model breakdown: the scenario's cores (``uvms_cosim.fmi.components``,
 without FMI) driven in process in the master's Gauss-Seidel order, each call timed:
-the arm's step, its mount interface and outputs, the vehicle's acceleration and
-step, the station keeping and the NN controller with its reference. The timers'
-own cost is measured and subtracted; best of ``--repeats``.
+the arm's step, its mount interface and outputs, its momentum interface, the
+vehicle's momentum exchange (its balanced nu), acceleration and step, the station
+keeping and the NN controller with its reference. The arm's outputs are read twice
+per step, as the master does. The timers' own cost is measured and subtracted; best
+of ``--repeats``.
 
 Usage: python benchmarks/bench_vehicle.py [--repeats 3] [--fmu-dir DIR] [--stop 2.0]
 """
@@ -35,8 +37,8 @@ from uvms_cosim.fmi.components import build
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = REPO / "scenarios" / "uvms-rexrov-nn.toml"
 TARGET = 2.0
-PHASES = ("arm step", "mount interface", "vehicle acceleration", "vehicle step",
-          "station keeping", "controller")
+PHASES = ("arm step", "mount interface", "momentum interface", "momentum exchange",
+          "vehicle acceleration", "vehicle step", "station keeping", "controller")
 
 
 def run_command(fmu_dir: Path, out: Path) -> tuple[float, float, float]:
@@ -75,40 +77,53 @@ def instrumented_loop(cores: dict, stop: float, step: float) -> dict[str, float]
     controller.reset()
     spent = dict.fromkeys(PHASES, 0.0)
     clock = time.perf_counter
+    x = vehicle.x
+    quaternion, nu = [float(v) for v in x[3:7]], [float(v) for v in x[7:13]]
     for k in range(round(stop / step)):
         t = k * step
-        x = vehicle.x
-        position, quaternion, nu = [float(v) for v in x[0:3]], [float(v) for v in x[3:7]], [
-            float(v) for v in x[7:13]]
         a = clock()
         interface = plant.mount_interface(quaternion, nu)
         b = clock()
-        tau = station.output()
+        momentum = plant.momentum_interface()
         c = clock()
-        nu_dot = [float(v) for v in vehicle.acceleration(tau, interface[:21], interface[21:])]
+        tau = station.output()
         d = clock()
+        x = vehicle.exchanged_state(momentum[:21], momentum[21:27], momentum[27:])
+        e = clock()
+        nu_dot = [float(v) for v in vehicle.acceleration(tau, interface[:21], interface[21:],
+                                                         state=x)]
+        position, quaternion, nu = ([float(v) for v in x[0:3]], [float(v) for v in x[3:7]],
+                                    [float(v) for v in x[7:13]])
+        f = clock()
+        # The arm's outputs once more, now with the vehicle's (as the master reads them).
+        plant.mount_interface(quaternion, nu)
         plant.interaction_wrench(quaternion, nu, nu_dot)
         plant.end_effector()
         plant.end_effector_world(position, quaternion)
-        e = clock()
+        g = clock()
+        plant.momentum_interface()
+        i = clock()
         q_d, dq_d, ddq_d = trajectory.evaluate(t)
         s = plant.x
         u = controller.output(s[0:3], s[3:6], s[6:9], q_d, dq_d, ddq_d)
-        f = clock()
-        plant.step(t, step, u, quaternion, nu, nu_dot)
-        g = clock()
-        vehicle.step(t, step, tau, interface[:21], interface[21:])
-        i = clock()
-        station.step(step, position, quaternion, nu)
         j = clock()
-        controller.step(step)
+        plant.step(t, step, u, quaternion, nu, nu_dot, position)
         m = clock()
-        spent["mount interface"] += (b - a) + (e - d)
-        spent["station keeping"] += (c - b) + (j - i)
-        spent["vehicle acceleration"] += d - c
-        spent["controller"] += (f - e) + (m - j)
-        spent["arm step"] += g - f
-        spent["vehicle step"] += i - g
+        vehicle.step(t, step, tau, interface[:21], interface[21:], momentum[:21],
+                     momentum[21:27], momentum[27:])
+        n = clock()
+        station.step(step, position, quaternion, nu)
+        o = clock()
+        controller.step(step)
+        r = clock()
+        spent["mount interface"] += (b - a) + (g - f)
+        spent["momentum interface"] += (c - b) + (i - g)
+        spent["station keeping"] += (d - c) + (o - n)
+        spent["momentum exchange"] += e - d
+        spent["vehicle acceleration"] += f - e
+        spent["controller"] += (j - i) + (r - o)
+        spent["arm step"] += m - j
+        spent["vehicle step"] += n - m
     return spent
 
 
@@ -145,8 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     n = round(args.stop / step)
     overhead = _timer_overhead()
     # Timer pairs per step and phase (each pair's overhead counted once).
-    pairs = {"mount interface": 2, "station keeping": 2, "vehicle acceleration": 1,
-             "controller": 2, "arm step": 1, "vehicle step": 1}
+    pairs = {"mount interface": 2, "momentum interface": 2, "momentum exchange": 1,
+             "station keeping": 2, "vehicle acceleration": 1, "controller": 2, "arm step": 1,
+             "vehicle step": 1}
     best = dict.fromkeys(PHASES, float("inf"))
     for _ in range(args.repeats):
         spent = instrumented_loop(cores, args.stop, step)

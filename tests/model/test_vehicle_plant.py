@@ -7,6 +7,7 @@ Pinocchio in ``test_moving_base.py``) integrates the same equations as one syste
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -212,6 +213,66 @@ def test_external_wrench_is_what_water_and_weight_add_to_the_base_wrench():
         np.testing.assert_allclose(got, f_rigid - f_wet, rtol=0, atol=1e-12 * np.abs(f_wet).max())
         assert np.abs(got).max() > 1.0
         assert rigid.external_wrench(q, dq, ddq, bare, a0) == (0.0,) * 6
+
+
+@pytest.mark.parametrize("hydrodynamics", [True, False])
+def test_stage_external_at_ddq_is_the_recursions_external_wrench(hydrodynamics):
+    """The plant's stage path (one recursion at ddq = 0, then the added mass at ddq)
+    gives the external wrench of the full recursion at ddq, and the same bias, at
+    random states with and without current."""
+    rng = np.random.default_rng(21)
+    for params in (ArmParameters(hydrodynamics=hydrodynamics),
+                   dataclasses.replace(SMALL_ARM, hydrodynamics=hydrodynamics)):
+        arm = MovingBaseArm(params)
+        for k in range(40):
+            q, dq, ddq, twist, acc, down, flow = (
+                rng.normal(size=n).tolist() for n in (3, 3, 3, 6, 6, 3, 3))
+            current = flow if k % 2 else [0.0, 0.0, 0.0]
+            gravity = [5.0 * g for g in down]
+            tau, wrench, outside = arm.stage_external(q, dq, twist, acc, gravity, current)
+            ref_tau, ref_wrench, ref = arm.recursion(q, dq, twist, acc, gravity, current,
+                                                     ddq=ddq, external=True)
+            got = np.array(arm.external_at(q, ddq, outside))
+            assert np.abs(got - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+            bias = np.concatenate(arm.recursion(q, dq, twist, acc, gravity, current))
+            assert np.abs(np.concatenate([tau, wrench]) - bias).max() <= (
+                1e-12 * np.abs(bias).max())
+
+
+def test_plant_stage_rates_and_external_wrench_are_the_references():
+    """MovingBasePlant._rates with the external wrench: the same rates as without it,
+    and the wrench of the recursion at the rates' own ddq, at random states."""
+    rng = np.random.default_rng(22)
+    plant = MovingBasePlant(mount=MountParameters(position=(0.3, -0.2, 0.5),
+                                                  rpy=(0.2, 0.1, -0.4)), current=CURRENT)
+    mount = plant.mount
+    for _ in range(40):
+        z = rng.normal(size=19).tolist()
+        z[9:13] = (np.array(z[9:13]) / np.linalg.norm(z[9:13])).tolist()
+        u, nu_dot = (50.0 * rng.normal(size=3)).tolist(), rng.normal(size=6).tolist()
+        rates, wrench = plant._rates(z, u, nu_dot, True)
+        plain = np.array(plant._rates(z, u, nu_dot))
+        assert np.abs(np.array(rates) - plain).max() <= 1e-12 * np.abs(plain).max()
+        twist, gravity, current = mount.motion_floats(z[9:13], z[13:19], plant._gravity,
+                                                      plant._current)
+        ref = plant.arm.recursion(z[0:3], z[3:6], twist, mount.to_frame0(nu_dot), gravity,
+                                  current, ddq=rates[3:6], external=True)[2]
+        assert np.abs(np.array(wrench) - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+def test_momentum_interface_follows_the_state():
+    """The momentum interface is kept between the two reads of a communication point,
+    and not past a step or a restored state."""
+    plant = MovingBasePlant(current=CURRENT)
+    first = plant.momentum_interface()
+    state = plant.get_state()
+    plant.step(0.0, 1e-3, [30.0, -20.0, 10.0], (1.0, 0.0, 0.0, 0.0), [0.1] * 6, [0.2] * 6)
+    after = plant.momentum_interface()
+    assert after[21:27] != first[21:27]
+    locked, relative = plant.arm.rigid_momentum_map(plant.x[0:3], plant.x[3:6])
+    assert after[:27] == [*(locked[i][j] for i in range(6) for j in range(i, 6)), *relative]
+    plant.set_state(state)
+    assert plant.momentum_interface() == first
 
 
 def test_locked_inertia_and_relative_momentum_are_the_links_momentum():

@@ -646,7 +646,7 @@ class MovingBaseArm:
             ny += vz * hx - vx * hz + wz * kx - wx * kz
             nz += vx * hy - vy * hx + wx * ky - wy * kx
             if external:
-                rigid_part = (fx, fy, fz, nx, ny, nz)
+                rfx, rfy, rfz, rnx, rny, rnz = fx, fy, fz, nx, ny, nz
             # Relative to the water: V_r = V - (c, 0), A_r = A + (w x c, 0).
             rx, ry, rz = vx - cx, vy - cy, vz - cz
             if added is not None and not merged:
@@ -697,12 +697,52 @@ class MovingBaseArm:
             links.append((cq, sq, fx, fy, fz, nx, ny, nz))
             if external:
                 # f = the rigid part - (water and weight): what is left is theirs.
-                outside.append((cq, sq, *(r - v for r, v in zip(rigid_part,
-                                                                 (fx, fy, fz, nx, ny, nz)))))
+                outside.append((cq, sq, rfx - fx, rfy - fy, rfz - fz, rnx - nx, rny - ny,
+                                rnz - nz))
         tau, wrench = self._backward(links)
         if not external:
             return tau, wrench
+        if external == _PER_LINK:
+            return tau, wrench, outside
         return tau, wrench, self._backward(outside)[1]
+
+    def stage_external(self, q, dq, twist, acceleration, gravity, current) -> tuple:
+        """(joint torques, base wrench, the per-link external wrenches) of
+        :meth:`recursion` at ddq = 0 with ``external``, the last for
+        :meth:`external_at`: a stage of the plant's step needs the bias first, and the
+        external wrench at the joint accelerations that the bias gives."""
+        return self.recursion(q, dq, twist, acceleration, gravity, current,
+                              external=_PER_LINK)
+
+    def external_at(self, q, ddq, outside: list[tuple]) -> tuple:
+        """The external wrench of :meth:`recursion` at the joint accelerations ``ddq``
+        (frame 0, 6 floats) from the per-link ones at ddq = 0 of :meth:`stage_external`.
+
+        The two differ by the links' added mass times the accelerations that ddq alone
+        gives them (frame 0 still, the joints at rest): a forward pass of those, then
+        one backward pass of the difference.
+        """
+        vx = vy = vz = wx = wy = wz = 0.0
+        links = []
+        for k, (rf, t, ax, _, added, *_) in enumerate(self._fast):
+            cq, sq, fx, fy, fz, nx, ny, nz = outside[k]
+            if added is None:  # no water: nothing depends on ddq
+                links.append(outside[k])
+                continue
+            # a_k = X_k a_(k-1) + (0, 0, 0, 0, 0, ddq_k), as in recursion.
+            if t is not None:
+                tx, ty, tz = t
+                vx, vy, vz = (vx - (ty * wz - tz * wy), vy - (tz * wx - tx * wz),
+                              vz - (tx * wy - ty * wx))
+            if rf is not None:
+                vx, vy, vz = _rotate_back(rf, vx, vy, vz)
+                wx, wy, wz = _rotate_back(rf, wx, wy, wz)
+            vx, vy = cq * vx + sq * vy, cq * vy - sq * vx
+            wx, wy = cq * wx + sq * wy, cq * wy - sq * wx
+            wz += ddq[k]
+            px, py, pz, lx, ly, lz = _axial_times(ax, added, vx, vy, vz, wx, wy, wz)
+            links.append((cq, sq, fx - px, fy - py, fz - pz, nx - lx, ny - ly, nz - lz))
+        return self._backward(links)[1]
 
     def _backward(self, links: list[tuple]) -> tuple:
         """(the moments about each joint's z, the sum at frame 0) of one wrench per link
@@ -839,6 +879,12 @@ def _rotate(r: tuple, x: float, y: float, z: float) -> tuple:
             r[6] * x + r[7] * y + r[8] * z)
 
 
+def _rotate_back(r: tuple, x: float, y: float, z: float) -> tuple:
+    """R^T (x, y, z) for the 9 entries of R row by row."""
+    return (r[0] * x + r[3] * y + r[6] * z, r[1] * x + r[4] * y + r[7] * z,
+            r[2] * x + r[5] * y + r[8] * z)
+
+
 def _dot6(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
 
@@ -866,6 +912,8 @@ def _axial_times(ax: int, inertia: tuple, lx: float, ly: float, lz: float,
 
 
 _ZERO6 = (0.0,) * 6
+# recursion's ``external`` for the per-link wrenches, unsummed (stage_external).
+_PER_LINK = "per link"
 _IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 

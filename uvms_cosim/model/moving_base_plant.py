@@ -74,6 +74,7 @@ class MovingBasePlant:
         self.x: list[float] = []
         self.base: list[float] | None = None
         self._cache: tuple | None = None
+        self._momentum: tuple | None = None
         self._previous: tuple[float, list[float]] | None = None
         self._impulse = [0.0] * 6
         self.reset()
@@ -106,15 +107,22 @@ class MovingBasePlant:
         return np.array(self._rates([float(v) for v in z], [float(v) for v in u],
                                     [float(v) for v in nu_dot]))
 
-    def _rates(self, z: list[float], u, nu_dot) -> list[float]:
+    def _rates(self, z: list[float], u, nu_dot, external: bool = False):
+        """d/dt of z on floats; with ``external`` the pair (rates, the water's and the
+        weight's wrench on the arm at frame 0 at this stage's accelerations)."""
         # On floats: the plant's RK4 runs this four times per step.
         q1, q2, q3, w1, w2, w3, i1, i2, i3, qw, qx, qy, qz = z[:13]
         nu = z[13:19]
         mount = self.mount
         twist, gravity, current = mount.motion_floats((qw, qx, qy, qz), nu, self._gravity,
                                                       self._current)
-        (b1, b2, b3), _ = self.arm.recursion((q1, q2, q3), (w1, w2, w3), twist,
-                                             mount.to_frame0(nu_dot), gravity, current)
+        arm = self.arm
+        if external:
+            (b1, b2, b3), _, outside = arm.stage_external(
+                (q1, q2, q3), (w1, w2, w3), twist, mount.to_frame0(nu_dot), gravity, current)
+        else:
+            (b1, b2, b3), _ = arm.recursion((q1, q2, q3), (w1, w2, w3), twist,
+                                            mount.to_frame0(nu_dot), gravity, current)
         (km1, km2, km3), (f1, f2, f3), (r1_, r2_, r3_), (k1, k2, k3), (l1, l2, l3) = self._motor
         r1, r2, r3 = km1 * i1 - f1 * w1 - b1, km2 * i2 - f2 * w2 - b2, km3 * i3 - f3 * w3 - b3
         # H(q) is the fixed base's (the base's motion enters the bias only): its closed
@@ -122,12 +130,18 @@ class MovingBasePlant:
         m11, m22, m23, m33 = self._joint_inertia._configuration_terms(q2, q3)[3:7]
         det = m22 * m33 - m23 * m23
         p, q, r = nu[3:6]
-        return [w1, w2, w3, r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det,
-                (u[0] - r1_ * i1 - k1 * w1) / l1, (u[1] - r2_ * i2 - k2 * w2) / l2,
-                (u[2] - r3_ * i3 - k3 * w3) / l3,
-                0.5 * (-qx * p - qy * q - qz * r), 0.5 * (qw * p + qy * r - qz * q),
-                0.5 * (qw * q + qz * p - qx * r), 0.5 * (qw * r + qx * q - qy * p),
-                *nu_dot]
+        ddq = (r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det)
+        rates = [w1, w2, w3, *ddq,
+                 (u[0] - r1_ * i1 - k1 * w1) / l1, (u[1] - r2_ * i2 - k2 * w2) / l2,
+                 (u[2] - r3_ * i3 - k3 * w3) / l3,
+                 0.5 * (-qx * p - qy * q - qz * r), 0.5 * (qw * p + qy * r - qz * q),
+                 0.5 * (qw * q + qz * p - qx * r), 0.5 * (qw * r + qx * q - qy * p),
+                 *nu_dot]
+        if not external:
+            return rates
+        # The external wrench at this ddq from the per-link ones at ddq = 0 (linear in
+        # ddq through the added mass alone).
+        return rates, arm.external_at((q1, q2, q3), ddq, outside)
 
     def step(self, t: float, h: float, u_e: Sequence[float], quaternion: Sequence[float],
              nu: Sequence[float], nu_dot: Sequence[float],
@@ -165,15 +179,20 @@ class MovingBasePlant:
                 start = [a + b * s for a, b in zip(acc, slope)]
                 mid = [a + b * (s + hh) for a, b in zip(acc, slope)]
                 end = [a + b * (s + hs) for a, b in zip(acc, slope)]
-                k1 = f(z, u, start)
-                k2 = f(z2 := [a + hh * b for a, b in zip(z, k1)], u, mid)
-                k3 = f(z3 := [a + hh * b for a, b in zip(z, k2)], u, mid)
-                k4 = f(z4 := [a + hs * b for a, b in zip(z, k3)], u, end)
-                if p is not None:
-                    e1, v1 = self._external(z, k1, start, p)
-                    e2, v2 = self._external(z2, k2, mid, [a + hh * b for a, b in zip(p, v1)])
-                    e3, v3 = self._external(z3, k3, mid, [a + hh * b for a, b in zip(p, v2)])
-                    e4, v4 = self._external(z4, k4, end, [a + hs * b for a, b in zip(p, v3)])
+                if p is None:
+                    k1 = f(z, u, start)
+                    k2 = f([a + hh * b for a, b in zip(z, k1)], u, mid)
+                    k3 = f([a + hh * b for a, b in zip(z, k2)], u, mid)
+                    k4 = f([a + hs * b for a, b in zip(z, k3)], u, end)
+                else:
+                    k1, f1 = f(z, u, start, True)
+                    k2, f2 = f(z2 := [a + hh * b for a, b in zip(z, k1)], u, mid, True)
+                    k3, f3 = f(z3 := [a + hh * b for a, b in zip(z, k2)], u, mid, True)
+                    k4, f4 = f(z4 := [a + hs * b for a, b in zip(z, k3)], u, end, True)
+                    e1, v1 = self._external(z, f1, p)
+                    e2, v2 = self._external(z2, f2, [a + hh * b for a, b in zip(p, v1)])
+                    e3, v3 = self._external(z3, f3, [a + hh * b for a, b in zip(p, v2)])
+                    e4, v4 = self._external(z4, f4, [a + hs * b for a, b in zip(p, v3)])
                     impulse = [i + h6 * (a + 2.0 * (b + c) + d)
                                for i, a, b, c, d in zip(impulse, e1, e2, e3, e4)]
                     p = [a + h6 * (b + 2.0 * (c + d) + e)
@@ -201,16 +220,14 @@ class MovingBasePlant:
     def _has_external_forces(self) -> bool:
         return bool(self.params.arm.hydrodynamics) or self._gravity != 0.0
 
-    def _external(self, z: list[float], k: list[float], nu_dot: list[float],
-                  position: list[float]) -> tuple[list[float], list[float]]:
-        """At an RK4 stage: (the water's and the weight's wrench on the arm in world axes
-        about the world origin (6 floats), the base position's rate (3 floats))."""
+    def _external(self, z: list[float], wrench: list[float], position: list[float]
+                  ) -> tuple[list[float], list[float]]:
+        """At an RK4 stage, for the water's and the weight's wrench on the arm at frame 0
+        (:meth:`_rates`): (that wrench in world axes about the world origin (6 floats),
+        the base position's rate (3 floats))."""
         quat, nu = z[9:13], z[13:19]
         mount = self.mount
-        twist, gravity, current = mount.motion_floats(quat, nu, self._gravity, self._current)
-        fx, fy, fz, mx, my, mz = self.arm.recursion(
-            z[0:3], z[3:6], twist, mount.to_frame0(nu_dot), gravity, current, ddq=k[3:6],
-            external=True)[2]
+        fx, fy, fz, mx, my, mz = wrench
         # Frame 0 to the body (R_m, p_m), then the body to the world (R(q), p).
         m00, m01, m02, m10, m11, m12, m20, m21, m22 = mount.rotation_floats
         bx, by, bz = (m00 * fx + m01 * fy + m02 * fz, m10 * fx + m11 * fy + m12 * fz,
@@ -236,9 +253,13 @@ class MovingBasePlant:
         """The 21 packed values of the locked rigid inertia at frame 0, the 6 of the
         relative momentum there (both from the state) and the 6 of the external
         impulse over the last step (world, about its origin), 33 floats."""
-        locked, relative = self.arm.rigid_momentum_map(self.x[0:3], self.x[3:6])
-        return [*(locked[i][j] for i in range(6) for j in range(i, 6)), *relative,
-                *self._impulse]
+        # The outputs read it twice per communication point, for the same state.
+        cached = self._momentum
+        if cached is None or cached[0] != self.x:
+            locked, relative = self.arm.rigid_momentum_map(self.x[0:3], self.x[3:6])
+            cached = self._momentum = (list(self.x), [*(locked[i][j] for i in range(6)
+                                                  for j in range(i, 6)), *relative])
+        return [*cached[1], *self._impulse]
 
     # ------------------------------------------------------------------ outputs
     def _base_now(self, quaternion: Sequence[float], nu: Sequence[float]) -> FloatArray:
