@@ -160,7 +160,9 @@ class VehiclePlant:
         # In body axes about the body origin, T = (M_RB + X^T A X) nu + X^T c.
         tx = self.mount.transform
         mass = self.model.rigid_mass + tx.T @ unpack_symmetric(locked) @ tx
-        rhs = self._to_body(self.x, total) - tx.T @ np.asarray(momentum, dtype=float)
+        relative = (tx.T @ np.asarray(momentum, dtype=float)).tolist()
+        rhs = [t - c for t, c in zip(self._body_floats(self.x.tolist(), total.tolist()),
+                                     relative)]
         return np.linalg.solve(mass, rhs)
 
     @staticmethod
@@ -172,9 +174,16 @@ class VehiclePlant:
         return np.concatenate([lin, rot @ body[3:] + cross(x[:3], lin)])
 
     @staticmethod
-    def _to_body(x: FloatArray, world: FloatArray) -> FloatArray:
-        rot = quaternion_to_rotation(x[3:7])
-        return np.concatenate([rot.T @ world[:3], rot.T @ (world[3:] - cross(x[:3], world[:3]))])
+    def _body_floats(x: list[float], world: list[float]) -> list[float]:
+        """A world momentum about the world origin (6 floats) in body axes about the body
+        origin for the state x: (R^T f, R^T (m - p x f)), the inverse of :meth:`_to_world`."""
+        px, py, pz, w, qx, qy, qz = x[:7]
+        fx, fy, fz, mx, my, mz = world
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_floats(w, qx, qy, qz)
+        nx, ny, nz = mx - (py * fz - pz * fy), my - (pz * fx - px * fz), mz - (px * fy - py * fx)
+        return [r00 * fx + r10 * fy + r20 * fz, r01 * fx + r11 * fy + r21 * fz,
+                r02 * fx + r12 * fy + r22 * fz, r00 * nx + r10 * ny + r20 * nz,
+                r01 * nx + r11 * ny + r21 * nz, r02 * nx + r12 * ny + r22 * nz]
 
     @staticmethod
     def _world_floats(x: list[float], f: list[float]) -> list[float]:
@@ -263,10 +272,13 @@ class VehiclePlant:
         for j in range(n):
             s = j * hs
             stages.clear()
-            if j == 0 and cached:
-                k1 = terms(x, None)[0] + nu_dot0  # the output's nu_dot at t
+            if j == 0 and cached:  # the output's nu_dot at t
                 if with_impulse:
-                    external(x, terms(x, tau)[1], nu_dot0)
+                    eta_dot, rhs = terms(x, tau)
+                    external(x, rhs, nu_dot0)
+                else:
+                    eta_dot = terms(x, None)[0]
+                k1 = eta_dot + nu_dot0
             else:
                 k1 = f(x, load_at(s))
             mid = load_at(s + hh, inverse=True)
