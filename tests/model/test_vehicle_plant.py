@@ -260,6 +260,19 @@ def test_plant_stage_rates_and_external_wrench_are_the_references():
         assert np.abs(np.array(wrench) - ref).max() <= 1e-12 * np.abs(ref).max()
 
 
+def test_body_floats_invert_the_world_map():
+    """The balanced nu's map of T to body axes (on floats) is the inverse of the
+    vehicle's body-to-world map, at random states."""
+    rng = np.random.default_rng(23)
+    for _ in range(40):
+        x = initial_state(rng.normal(size=3) * 10.0, rng.normal(size=4), rng.normal(size=6))
+        world = rng.normal(size=6) * 100.0
+        body = VehiclePlant._body_floats(x.tolist(), world.tolist())
+        back = VehiclePlant._to_world(x, np.array(body))
+        assert np.abs(back - world).max() <= 1e-12 * np.abs(world).max()
+        assert np.abs(np.array(body)).max() > 1.0
+
+
 def test_momentum_interface_follows_the_state():
     """The momentum interface is kept between the two reads of a communication point,
     and not past a step or a restored state."""

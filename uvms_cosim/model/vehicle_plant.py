@@ -74,8 +74,8 @@ class VehiclePlant:
         self.time = 0.0
         self.x = self._x0.copy()
         self._previous: tuple[float, list[float]] | None = None
-        # ((state, tau, interface), nu_dot, mass matrix with the load, the load's bias)
-        # of the last acceleration asked for.
+        # ((state, tau, interface), nu_dot, mass matrix with the load, the load's bias,
+        # eta_dot, the right-hand side without the load) of the last acceleration asked for.
         self._now: tuple | None = None
         # The momentum exchange: T at the last communication point, the vehicle's own
         # external impulse since, and (key, T now, x with the balanced nu).
@@ -110,8 +110,9 @@ class VehiclePlant:
         if self._now is None or self._now[0] != key:
             load, load_bias = self.load(key[19:40], key[40:])
             mass, load_bias = self.model.mass + load, load_bias.tolist()
-            nu_dot = self._rates(x, key[13:19], partial(np.linalg.solve, mass), load_bias)[1]
-            self._now = (key, nu_dot, mass, load_bias)
+            eta_dot, nu_dot, rhs = self._rates(x, key[13:19], partial(np.linalg.solve, mass),
+                                               load_bias)
+            self._now = (key, nu_dot, mass, load_bias, eta_dot, rhs)
         return np.array(self._now[1])
 
     def _rates(self, x: list[float], tau: list[float], solve: Callable,
@@ -220,7 +221,7 @@ class VehiclePlant:
         tau = [float(v) for v in tau]
         now = [*(float(v) for v in inertia), *(float(v) for v in bias)]
         model = self.model
-        terms, rates = model.terms, self._rates
+        rates = self._rates
         total, start = None, self.x
         if locked is not None and any(locked):
             total, start = self._exchange(locked, momentum, arm_impulse)
@@ -231,7 +232,7 @@ class VehiclePlant:
         x = [float(v) for v in start]
         cached = self._now is not None and self._now[0] == [*x, *tau, *now]
         if cached:
-            _, nu_dot0, mass0, bias0 = self._now
+            _, nu_dot0, mass0, bias0, eta_dot0, rhs0 = self._now
         else:
             inertia0, bias0 = self.load(now[:21], now[21:])
             mass0, bias0 = model.mass + inertia0, bias0.tolist()
@@ -272,13 +273,10 @@ class VehiclePlant:
         for j in range(n):
             s = j * hs
             stages.clear()
-            if j == 0 and cached:  # the output's nu_dot at t
+            if j == 0 and cached:  # the output's terms and nu_dot at t
+                k1 = eta_dot0 + nu_dot0
                 if with_impulse:
-                    eta_dot, rhs = terms(x, tau)
-                    external(x, rhs, nu_dot0)
-                else:
-                    eta_dot = terms(x, None)[0]
-                k1 = eta_dot + nu_dot0
+                    external(x, rhs0, nu_dot0)
             else:
                 k1 = f(x, load_at(s))
             mid = load_at(s + hh, inverse=True)
