@@ -401,13 +401,12 @@ class MovingBaseArm:
         # the upper triangle is computed and mirrored.
         coupling = [[x * p + y * q_ + z * w for p, q_, w in zip(s1, s2, s3)]
                     for x, y, z in inverse]
-        columns_k = list(zip(*coupling))
-        lam = [[r - (x * k1 + y * k2 + z * k3) for r, (k1, k2, k3) in zip(row, columns_k)]
-               for row, x, y, z in zip(h_aa, s1, s2, s3)]
-        for i in range(1, 6):  # exactly symmetric: the lower triangle mirrors the upper
-            row = lam[i]
-            for j in range(i):
-                row[j] = lam[j][i]
+        k1, k2, k3 = coupling
+        lam = [[0.0] * 6 for _ in range(6)]
+        for i in range(6):
+            row, x, y, z = h_aa[i], s1[i], s2[i], s3[i]
+            for j in range(i, 6):
+                lam[i][j] = lam[j][i] = row[j] - (x * k1[j] + y * k2[j] + z * k3[j])
         f1, f2, f3 = free
         bias = [w + x * f1 + y * f2 + z * f3 for w, x, y, z in zip(wrench, s1, s2, s3)]
         return lam, bias, free, coupling
