@@ -591,7 +591,8 @@ class MovingBaseArm:
         cx, cy, cz = current
         # In still water the added mass joins the rigid inertia, unless the external
         # part is asked for on its own.
-        merged = cx == 0.0 and cy == 0.0 and cz == 0.0 and not external
+        still = cx == 0.0 and cy == 0.0 and cz == 0.0
+        merged = still and not external
         links = []
         outside = []
         for k, (rf, t, ax, rigid, added, total, ln, wet, kd, nodes) in enumerate(self._fast):
@@ -617,15 +618,17 @@ class MovingBaseArm:
                                  f02 * awx + f12 * awy + f22 * awz)
                 gx, gy, gz = (f00 * gx + f10 * gy + f20 * gz, f01 * gx + f11 * gy + f21 * gz,
                               f02 * gx + f12 * gy + f22 * gz)
-                cx, cy, cz = (f00 * cx + f10 * cy + f20 * cz, f01 * cx + f11 * cy + f21 * cz,
-                              f02 * cx + f12 * cy + f22 * cz)
+                if not still:
+                    cx, cy, cz = (f00 * cx + f10 * cy + f20 * cz,
+                                  f01 * cx + f11 * cy + f21 * cz, f02 * cx + f12 * cy + f22 * cz)
             cq, sq = math.cos(q[k]), math.sin(q[k])
             vx, vy = cq * vx + sq * vy, cq * vy - sq * vx
             wx, wy = cq * wx + sq * wy, cq * wy - sq * wx
             avx, avy = cq * avx + sq * avy, cq * avy - sq * avx
             awx, awy = cq * awx + sq * awy, cq * awy - sq * awx
             gx, gy = cq * gx + sq * gy, cq * gy - sq * gx
-            cx, cy = cq * cx + sq * cy, cq * cy - sq * cx
+            if not still:
+                cx, cy = cq * cx + sq * cy, cq * cy - sq * cx
             # The joint: w += (0, 0, dq), a += V x (0, 0, 0, 0, 0, dq).
             wq = dq[k]
             wz += wq
@@ -648,12 +651,15 @@ class MovingBaseArm:
             if external:
                 rfx, rfy, rfz, rnx, rny, rnz = fx, fy, fz, nx, ny, nz
             # Relative to the water: V_r = V - (c, 0), A_r = A + (w x c, 0).
-            rx, ry, rz = vx - cx, vy - cy, vz - cz
+            if still:  # (the current's terms are zero)
+                rx, ry, rz, arx, ary, arz = vx, vy, vz, avx, avy, avz
+            else:
+                rx, ry, rz = vx - cx, vy - cy, vz - cz
+                arx, ary, arz = (avx + wy * cz - wz * cy, avy + wz * cx - wx * cz,
+                                 avz + wx * cy - wy * cx)
             if added is not None and not merged:
                 # Added mass: M_A A_r + V_r x* (M_A V_r).
-                px, py, pz, lx, ly, lz = _axial_times(
-                    ax, added, avx + wy * cz - wz * cy, avy + wz * cx - wx * cz,
-                    avz + wx * cy - wy * cx, awx, awy, awz)
+                px, py, pz, lx, ly, lz = _axial_times(ax, added, arx, ary, arz, awx, awy, awz)
                 hx, hy, hz, kx, ky, kz = _axial_times(ax, added, rx, ry, rz, wx, wy, wz)
                 fx += px + wy * hz - wz * hy
                 fy += py + wz * hx - wx * hz
