@@ -591,7 +591,8 @@ class MovingBaseArm:
         cx, cy, cz = current
         # In still water the added mass joins the rigid inertia, unless the external
         # part is asked for on its own.
-        merged = cx == 0.0 and cy == 0.0 and cz == 0.0 and not external
+        still = cx == 0.0 and cy == 0.0 and cz == 0.0
+        merged = still and not external
         links = []
         outside = []
         for k, (rf, t, ax, rigid, added, total, ln, wet, kd, nodes) in enumerate(self._fast):
@@ -617,15 +618,17 @@ class MovingBaseArm:
                                  f02 * awx + f12 * awy + f22 * awz)
                 gx, gy, gz = (f00 * gx + f10 * gy + f20 * gz, f01 * gx + f11 * gy + f21 * gz,
                               f02 * gx + f12 * gy + f22 * gz)
-                cx, cy, cz = (f00 * cx + f10 * cy + f20 * cz, f01 * cx + f11 * cy + f21 * cz,
-                              f02 * cx + f12 * cy + f22 * cz)
+                if not still:
+                    cx, cy, cz = (f00 * cx + f10 * cy + f20 * cz,
+                                  f01 * cx + f11 * cy + f21 * cz, f02 * cx + f12 * cy + f22 * cz)
             cq, sq = math.cos(q[k]), math.sin(q[k])
             vx, vy = cq * vx + sq * vy, cq * vy - sq * vx
             wx, wy = cq * wx + sq * wy, cq * wy - sq * wx
             avx, avy = cq * avx + sq * avy, cq * avy - sq * avx
             awx, awy = cq * awx + sq * awy, cq * awy - sq * awx
             gx, gy = cq * gx + sq * gy, cq * gy - sq * gx
-            cx, cy = cq * cx + sq * cy, cq * cy - sq * cx
+            if not still:
+                cx, cy = cq * cx + sq * cy, cq * cy - sq * cx
             # The joint: w += (0, 0, dq), a += V x (0, 0, 0, 0, 0, dq).
             wq = dq[k]
             wz += wq
@@ -646,14 +649,17 @@ class MovingBaseArm:
             ny += vz * hx - vx * hz + wz * kx - wx * kz
             nz += vx * hy - vy * hx + wx * ky - wy * kx
             if external:
-                rigid_part = (fx, fy, fz, nx, ny, nz)
+                rfx, rfy, rfz, rnx, rny, rnz = fx, fy, fz, nx, ny, nz
             # Relative to the water: V_r = V - (c, 0), A_r = A + (w x c, 0).
-            rx, ry, rz = vx - cx, vy - cy, vz - cz
+            if still:  # (the current's terms are zero)
+                rx, ry, rz, arx, ary, arz = vx, vy, vz, avx, avy, avz
+            else:
+                rx, ry, rz = vx - cx, vy - cy, vz - cz
+                arx, ary, arz = (avx + wy * cz - wz * cy, avy + wz * cx - wx * cz,
+                                 avz + wx * cy - wy * cx)
             if added is not None and not merged:
                 # Added mass: M_A A_r + V_r x* (M_A V_r).
-                px, py, pz, lx, ly, lz = _axial_times(
-                    ax, added, avx + wy * cz - wz * cy, avy + wz * cx - wx * cz,
-                    avz + wx * cy - wy * cx, awx, awy, awz)
+                px, py, pz, lx, ly, lz = _axial_times(ax, added, arx, ary, arz, awx, awy, awz)
                 hx, hy, hz, kx, ky, kz = _axial_times(ax, added, rx, ry, rz, wx, wy, wz)
                 fx += px + wy * hz - wz * hy
                 fy += py + wz * hx - wx * hz
@@ -697,12 +703,52 @@ class MovingBaseArm:
             links.append((cq, sq, fx, fy, fz, nx, ny, nz))
             if external:
                 # f = the rigid part - (water and weight): what is left is theirs.
-                outside.append((cq, sq, *(r - v for r, v in zip(rigid_part,
-                                                                 (fx, fy, fz, nx, ny, nz)))))
+                outside.append((cq, sq, rfx - fx, rfy - fy, rfz - fz, rnx - nx, rny - ny,
+                                rnz - nz))
         tau, wrench = self._backward(links)
         if not external:
             return tau, wrench
+        if external == _PER_LINK:
+            return tau, wrench, outside
         return tau, wrench, self._backward(outside)[1]
+
+    def stage_external(self, q, dq, twist, acceleration, gravity, current) -> tuple:
+        """(joint torques, base wrench, the per-link external wrenches) of
+        :meth:`recursion` at ddq = 0 with ``external``, the last for
+        :meth:`external_at`: a stage of the plant's step needs the bias first, and the
+        external wrench at the joint accelerations that the bias gives."""
+        return self.recursion(q, dq, twist, acceleration, gravity, current,
+                              external=_PER_LINK)
+
+    def external_at(self, q, ddq, outside: list[tuple]) -> tuple:
+        """The external wrench of :meth:`recursion` at the joint accelerations ``ddq``
+        (frame 0, 6 floats) from the per-link ones at ddq = 0 of :meth:`stage_external`.
+
+        The two differ by the links' added mass times the accelerations that ddq alone
+        gives them (frame 0 still, the joints at rest): a forward pass of those, then
+        one backward pass of the difference.
+        """
+        vx = vy = vz = wx = wy = wz = 0.0
+        links = []
+        for k, (rf, t, ax, _, added, *_) in enumerate(self._fast):
+            cq, sq, fx, fy, fz, nx, ny, nz = outside[k]
+            if added is None:  # no water: nothing depends on ddq
+                links.append(outside[k])
+                continue
+            # a_k = X_k a_(k-1) + (0, 0, 0, 0, 0, ddq_k), as in recursion.
+            if t is not None:
+                tx, ty, tz = t
+                vx, vy, vz = (vx - (ty * wz - tz * wy), vy - (tz * wx - tx * wz),
+                              vz - (tx * wy - ty * wx))
+            if rf is not None:
+                vx, vy, vz = _rotate_back(rf, vx, vy, vz)
+                wx, wy, wz = _rotate_back(rf, wx, wy, wz)
+            vx, vy = cq * vx + sq * vy, cq * vy - sq * vx
+            wx, wy = cq * wx + sq * wy, cq * wy - sq * wx
+            wz += ddq[k]
+            px, py, pz, lx, ly, lz = _axial_times(ax, added, vx, vy, vz, wx, wy, wz)
+            links.append((cq, sq, fx - px, fy - py, fz - pz, nx - lx, ny - ly, nz - lz))
+        return self._backward(links)[1]
 
     def _backward(self, links: list[tuple]) -> tuple:
         """(the moments about each joint's z, the sum at frame 0) of one wrench per link
@@ -839,6 +885,12 @@ def _rotate(r: tuple, x: float, y: float, z: float) -> tuple:
             r[6] * x + r[7] * y + r[8] * z)
 
 
+def _rotate_back(r: tuple, x: float, y: float, z: float) -> tuple:
+    """R^T (x, y, z) for the 9 entries of R row by row."""
+    return (r[0] * x + r[3] * y + r[6] * z, r[1] * x + r[4] * y + r[7] * z,
+            r[2] * x + r[5] * y + r[8] * z)
+
+
 def _dot6(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
 
@@ -866,6 +918,8 @@ def _axial_times(ax: int, inertia: tuple, lx: float, ly: float, lz: float,
 
 
 _ZERO6 = (0.0,) * 6
+# recursion's ``external`` for the per-link wrenches, unsummed (stage_external).
+_PER_LINK = "per link"
 _IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 

@@ -74,8 +74,8 @@ class VehiclePlant:
         self.time = 0.0
         self.x = self._x0.copy()
         self._previous: tuple[float, list[float]] | None = None
-        # ((state, tau, interface), nu_dot, mass matrix with the load, the load's bias)
-        # of the last acceleration asked for.
+        # ((state, tau, interface), nu_dot, mass matrix with the load, the load's bias,
+        # eta_dot, the right-hand side without the load) of the last acceleration asked for.
         self._now: tuple | None = None
         # The momentum exchange: T at the last communication point, the vehicle's own
         # external impulse since, and (key, T now, x with the balanced nu).
@@ -110,8 +110,9 @@ class VehiclePlant:
         if self._now is None or self._now[0] != key:
             load, load_bias = self.load(key[19:40], key[40:])
             mass, load_bias = self.model.mass + load, load_bias.tolist()
-            nu_dot = self._rates(x, key[13:19], partial(np.linalg.solve, mass), load_bias)[1]
-            self._now = (key, nu_dot, mass, load_bias)
+            eta_dot, nu_dot, rhs = self._rates(x, key[13:19], partial(np.linalg.solve, mass),
+                                               load_bias)
+            self._now = (key, nu_dot, mass, load_bias, eta_dot, rhs)
         return np.array(self._now[1])
 
     def _rates(self, x: list[float], tau: list[float], solve: Callable,
@@ -160,7 +161,9 @@ class VehiclePlant:
         # In body axes about the body origin, T = (M_RB + X^T A X) nu + X^T c.
         tx = self.mount.transform
         mass = self.model.rigid_mass + tx.T @ unpack_symmetric(locked) @ tx
-        rhs = self._to_body(self.x, total) - tx.T @ np.asarray(momentum, dtype=float)
+        relative = (tx.T @ np.asarray(momentum, dtype=float)).tolist()
+        rhs = [t - c for t, c in zip(self._body_floats(self.x.tolist(), total.tolist()),
+                                     relative)]
         return np.linalg.solve(mass, rhs)
 
     @staticmethod
@@ -172,9 +175,16 @@ class VehiclePlant:
         return np.concatenate([lin, rot @ body[3:] + cross(x[:3], lin)])
 
     @staticmethod
-    def _to_body(x: FloatArray, world: FloatArray) -> FloatArray:
-        rot = quaternion_to_rotation(x[3:7])
-        return np.concatenate([rot.T @ world[:3], rot.T @ (world[3:] - cross(x[:3], world[:3]))])
+    def _body_floats(x: list[float], world: list[float]) -> list[float]:
+        """A world momentum about the world origin (6 floats) in body axes about the body
+        origin for the state x: (R^T f, R^T (m - p x f)), the inverse of :meth:`_to_world`."""
+        px, py, pz, w, qx, qy, qz = x[:7]
+        fx, fy, fz, mx, my, mz = world
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_floats(w, qx, qy, qz)
+        nx, ny, nz = mx - (py * fz - pz * fy), my - (pz * fx - px * fz), mz - (px * fy - py * fx)
+        return [r00 * fx + r10 * fy + r20 * fz, r01 * fx + r11 * fy + r21 * fz,
+                r02 * fx + r12 * fy + r22 * fz, r00 * nx + r10 * ny + r20 * nz,
+                r01 * nx + r11 * ny + r21 * nz, r02 * nx + r12 * ny + r22 * nz]
 
     @staticmethod
     def _world_floats(x: list[float], f: list[float]) -> list[float]:
@@ -211,7 +221,7 @@ class VehiclePlant:
         tau = [float(v) for v in tau]
         now = [*(float(v) for v in inertia), *(float(v) for v in bias)]
         model = self.model
-        terms, rates = model.terms, self._rates
+        rates = self._rates
         total, start = None, self.x
         if locked is not None and any(locked):
             total, start = self._exchange(locked, momentum, arm_impulse)
@@ -222,7 +232,7 @@ class VehiclePlant:
         x = [float(v) for v in start]
         cached = self._now is not None and self._now[0] == [*x, *tau, *now]
         if cached:
-            _, nu_dot0, mass0, bias0 = self._now
+            _, nu_dot0, mass0, bias0, eta_dot0, rhs0 = self._now
         else:
             inertia0, bias0 = self.load(now[:21], now[21:])
             mass0, bias0 = model.mass + inertia0, bias0.tolist()
@@ -263,10 +273,10 @@ class VehiclePlant:
         for j in range(n):
             s = j * hs
             stages.clear()
-            if j == 0 and cached:
-                k1 = terms(x, None)[0] + nu_dot0  # the output's nu_dot at t
+            if j == 0 and cached:  # the output's terms and nu_dot at t
+                k1 = eta_dot0 + nu_dot0
                 if with_impulse:
-                    external(x, terms(x, tau)[1], nu_dot0)
+                    external(x, rhs0, nu_dot0)
             else:
                 k1 = f(x, load_at(s))
             mid = load_at(s + hh, inverse=True)
