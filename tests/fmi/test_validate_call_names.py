@@ -29,21 +29,23 @@ def _drifting(base: type) -> validate.FmuUnderTest:
             self.md = SimpleNamespace(coSimulation=SimpleNamespace(
                 canGetAndSetFMUstate=True, canSerializeFMUstate=True))
             self.runs = 0
+            self.calls: list[str] = []  # what the checks asked of the FMU, in order
 
         def start(self, stage, name="validate"):
             return _Slave(), None
 
         def instantiate(self, name="validate", guid=None):
+            self.calls.append(f"instantiate {name}")
             return _Slave(), None
 
         def initialize(self, slave, parameters) -> None:
-            pass
+            self.calls.append("initialize")
 
         def set_values(self, slave, values) -> None:
-            pass
+            self.calls.append("set_values")
 
         def free(self, slave) -> None:
-            pass
+            self.calls.append("free")
 
         def run(self, slave, k0, k1):
             self.runs += 1
@@ -60,8 +62,12 @@ def test_failed_reset_and_state_checks_name_the_calls_of_the_version(base, reset
     assert (state.result, state.detail) == (
         "failed", f"after {set_state} the outputs differ: y at step {validate.SAVE_AFTER}: "
                   "3.0 against 2.0")
-    check = validate.check_reset(_drifting(base))
+    fmu = _drifting(base)
+    check = validate.check_reset(fmu)
     assert check.result == "failed"
+    # Every instance the check made was initialized before its run and freed after.
+    assert fmu.calls.count("free") == sum(c.startswith("instantiate") for c in fmu.calls) == 2
+    assert fmu.calls.count("initialize") == fmu.runs == 3
     assert check.problems == [
         f"the run after {reset} differs from a fresh instance's: y at step 0: 2.0 against 3.0",
         "two fresh instances' runs differ: y at step 0: 1.0 against 3.0"]
