@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .integration import rk4_step
 from .moving_base import Mount, MovingBaseArm
 from .parameters import MotorParameters
 from .spatial import FloatArray, quaternion_to_rotation
@@ -66,15 +67,7 @@ class VehicleArmSystem:
     def step(self, x: FloatArray, h: float, tau_thrust: FloatArray,
              tau_joints: FloatArray) -> FloatArray:
         """One RK4 step of h (s), inputs held; the quaternion is renormalised after."""
-        x = np.asarray(x, dtype=float)
-        f = self.derivative
-        k1 = f(x, tau_thrust, tau_joints)
-        k2 = f(x + 0.5 * h * k1, tau_thrust, tau_joints)
-        k3 = f(x + 0.5 * h * k2, tau_thrust, tau_joints)
-        k4 = f(x + h * k3, tau_thrust, tau_joints)
-        out = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        out[3:7] /= np.linalg.norm(out[3:7])
-        return out
+        return rk4_step(self.derivative, x, h, tau_thrust, tau_joints)
 
     def momentum(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Rigid linear and angular momentum in the world (about its origin), of the
@@ -139,12 +132,4 @@ class MotorizedSystem:
     def step(self, x: FloatArray, h: float, tau_thrust: FloatArray,
              u_e: FloatArray) -> FloatArray:
         """One RK4 step of h (s), inputs held; the quaternion is renormalised after."""
-        x = np.asarray(x, dtype=float)
-        f = self.derivative
-        k1 = f(x, tau_thrust, u_e)
-        k2 = f(x + 0.5 * h * k1, tau_thrust, u_e)
-        k3 = f(x + 0.5 * h * k2, tau_thrust, u_e)
-        k4 = f(x + h * k3, tau_thrust, u_e)
-        out = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        out[3:7] /= np.linalg.norm(out[3:7])
-        return out
+        return rk4_step(self.derivative, x, h, tau_thrust, u_e)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .integration import rk4_step
 from .parameters import VehicleParameters
 from .spatial import (
     FloatArray,
@@ -212,15 +213,7 @@ class VehicleModel:
     ) -> FloatArray:
         """One RK4 step of h (s) with tau and the load held; the quaternion is
         renormalised after."""
-        x = np.asarray(x, dtype=float)
-        load = (extra_inertia, extra_bias)
-        k1 = self.derivative(x, tau, *load)
-        k2 = self.derivative(x + 0.5 * h * k1, tau, *load)
-        k3 = self.derivative(x + 0.5 * h * k2, tau, *load)
-        k4 = self.derivative(x + h * k3, tau, *load)
-        out = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        out[3:7] /= np.linalg.norm(out[3:7])
-        return out
+        return rk4_step(self.derivative, x, h, tau, extra_inertia, extra_bias)
 
     # ------------------------------------------------------------------ invariants
     def kinetic_energy(self, nu: FloatArray, quat: FloatArray | None = None) -> float:
