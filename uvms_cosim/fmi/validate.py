@@ -514,6 +514,19 @@ def check_serialized_state(fmu: FmuUnderTest) -> Check:
                         "identical")
 
 
+def _fresh_run(fmu: FmuUnderTest, instance: str) -> list:
+    """The outputs of a new instance over steps 0..COMPARE_STEPS with the exercise
+    parameters: the reference the reset and several-instances checks compare with."""
+    slave, _ = fmu.instantiate(instance)
+    try:
+        fmu.initialize(slave, fmu.exercise_parameters)
+        rows = fmu.run(slave, 0, COMPARE_STEPS)
+        slave.terminate()
+    finally:
+        fmu.free(slave)
+    return rows
+
+
 def check_reset(fmu: FmuUnderTest) -> Check:
     """A run after a reset equals a fresh instance's run, bit for bit."""
     name = "reset"
@@ -528,13 +541,7 @@ def check_reset(fmu: FmuUnderTest) -> Check:
         slave.terminate()
     finally:
         fmu.free(slave)
-    other, _ = fmu.instantiate("fresh")
-    try:
-        fmu.initialize(other, parameters)
-        fresh = fmu.run(other, 0, COMPARE_STEPS)
-        other.terminate()
-    finally:
-        fmu.free(other)
+    fresh = _fresh_run(fmu, "fresh")
     problems = []
     difference = first_difference(fmu.output_names, again, fresh)
     if difference:
@@ -1035,13 +1042,7 @@ def check_instances(fmu: FmuUnderTest) -> Check:
     """Two instances stepped in turn in one process run as each alone, bit for bit."""
     name = "several instances"
     parameters = fmu.exercise_parameters
-    alone, _ = fmu.instantiate("alone")
-    try:
-        fmu.initialize(alone, parameters)
-        expected = fmu.run(alone, 0, COMPARE_STEPS)
-        alone.terminate()
-    finally:
-        fmu.free(alone)
+    expected = _fresh_run(fmu, "alone")
     first, _ = fmu.instantiate("first")
     second, _ = fmu.instantiate("second")
     try:
