@@ -3,12 +3,15 @@ binary and on the guarded FMU, and ``uvms-cosim validate`` on both."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
+
+from uvms_cosim.fmi import validate
 
 pytestmark = pytest.mark.fmi
 
@@ -194,6 +197,28 @@ def test_validate_finds_what_bare_pythonfmu3_accepts(bare):
                       "bad call: negative step", "bad call: wrong instantiation token",
                       "bad call: zero step"]
     assert done.returncode == len(failed)
+
+
+def test_validate_goes_on_in_a_fresh_process_after_a_fatal_status(bare):
+    """fmi3Fatal leaves every instance unusable: the child that saw it stops, naming the
+    next check of the plan, and a fresh child starts there."""
+    cmd = [sys.executable, "-m", "uvms_cosim.fmi.validate", "--child",
+           str(bare / "PDController.fmu")]
+    first = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    events = [json.loads(line[len(validate._MARK):]) for line in first.stdout.splitlines()
+              if line.startswith(validate._MARK)]
+    checks = [e["check"] for e in events if "check" in e]
+    assert first.returncode == 0
+    assert (checks[-1]["name"], checks[-1]["fatal"]) == (
+        "bad call: doStep before initialization", True)
+    assert not any(c["fatal"] for c in checks[:-1])
+    assert events[-1] == {"resume": len(checks) - 1}  # fmpy's check is not in the plan
+    again = subprocess.run([*cmd, "--resume", str(events[-1]["resume"])],
+                           capture_output=True, text=True, timeout=600)
+    starts = [json.loads(line[len(validate._MARK):])["start"]
+              for line in again.stdout.splitlines()
+              if line.startswith(validate._MARK) and '"start"' in line]
+    assert starts[:2] == ["load", "bad call: zero step"]
 
 
 def test_pythonfmu3_array_setter_fails_with_numpy_2_4():

@@ -3,7 +3,10 @@
 Each FMU is checked in a child process (``python -m uvms_cosim.fmi.validate --child FMU``),
 so that an FMU that crashes its host is reported as a problem instead of ending the
 validation. The child reports each check as one JSON line on stdout, announcing a
-check before running it, so the parent knows which check a crash interrupted.
+check before running it, so the parent knows which check a crash interrupted. After a
+check in which the FMU returned fmi2Fatal (fmi3Fatal), which the standard says leaves
+every instance of the FMU unusable, the child stops and a fresh one goes on with the
+next check: no check runs in a process that such an FMU has corrupted.
 
 The checks of one FMU, each passed, failed (one problem or more) or skipped. First
 what FMI 2.0 requires of every FMU:
@@ -112,6 +115,8 @@ class Check:
     detail : one line: why it failed or was skipped, or what was seen.
     problems : one line per problem; empty unless failed.
     kind : "standard" (FMI 2.0 requires it) or "contract" (this project's rules).
+    fatal : the FMU returned fmi2Fatal (fmi3Fatal) during the check: the process must
+        not use it again.
     """
 
     name: str
@@ -119,6 +124,7 @@ class Check:
     detail: str = ""
     problems: list[str] = field(default_factory=list)
     kind: str = STANDARD
+    fatal: bool = False
 
 
 def passed(name: str, detail: str = "") -> Check:
@@ -647,8 +653,10 @@ def check_bad_call(fmu: FmuUnderTest, case: BadCall) -> Check:
         messages = [m[3] for m in log.messages[before:] if m[1] >= WARNING]
     finally:
         fmu.free(slave)
-    return judge(case.name, status, case.accepted, messages, case.mentions,
-                 fmu.STATUS_NAMES)
+    check = judge(case.name, status, case.accepted, messages, case.mentions,
+                  fmu.STATUS_NAMES)
+    check.fatal = status == FATAL
+    return check
 
 
 def judge(name: str, status: int, accepted: frozenset[int], messages: list[str],
@@ -731,15 +739,17 @@ def _guarded(name: str, run: Callable[[], Check]) -> Check:
         return failed(name, f"{type(exc).__name__}: {text}")
 
 
-def iter_checks(path: Path, on_start: Callable[[str, str], None] = lambda name, kind: None
-                ) -> Iterator[Check | tuple[str, bool]]:
-    """Run every check of one FMU in this process; yields fmpy's check, then the model
+def iter_checks(path: Path, on_start: Callable[[str, str], None] = lambda name, kind: None,
+                resume: int = 0) -> Iterator[Check | tuple[str, bool]]:
+    """Run the checks of one FMU in this process; yields fmpy's check, then the model
     name and whether it is a uvms-cosim FMU, then the other Checks.
 
-    ``on_start(name, kind)`` is called before each check runs.
+    ``on_start(name, kind)`` is called before each check runs. ``resume``: the number
+    of checks of the FMU's plan already run elsewhere; they and fmpy's are left out.
     """
-    on_start("fmpy validate", STANDARD)
-    yield _guarded("fmpy validate", lambda: check_fmpy(path))
+    if not resume:
+        on_start("fmpy validate", STANDARD)
+        yield _guarded("fmpy validate", lambda: check_fmpy(path))
     with tempfile.TemporaryDirectory(prefix="uvms_validate_") as tmp:
         on_start("load", STANDARD)
         try:
@@ -748,7 +758,7 @@ def iter_checks(path: Path, on_start: Callable[[str, str], None] = lambda name, 
             yield failed("load", f"cannot load the FMU: {' '.join(str(exc).split())}")
             return
         yield fmu.model, fmu.component is not None
-        for name, kind, run in plan(fmu):
+        for name, kind, run in plan(fmu)[resume:]:
             on_start(name, kind)
             check = _guarded(name, run)
             check.kind = kind
@@ -1063,20 +1073,29 @@ def check_instances(fmu: FmuUnderTest) -> Check:
 
 
 # --------------------------------------------------------------------------- processes
-def _child_main(path: Path) -> None:
-    """Run the checks of ``path``, one report line per event on stdout, then exit."""
+def _child_main(path: Path, resume: int = 0) -> None:
+    """Run the checks of ``path`` from plan entry ``resume`` on, one report line per
+    event on stdout, then exit; after a check in which the FMU returned fmiFatal, a
+    ``resume`` line names where a fresh process goes on, and this one stops."""
     out = sys.stdout
 
     def emit(**item: Any) -> None:
         out.write(_MARK + json.dumps(item) + "\n")
         out.flush()
 
-    for item in iter_checks(path, lambda name, kind: emit(start=name, kind=kind)):
+    planned = resume
+    for item in iter_checks(path, lambda name, kind: emit(start=name, kind=kind), resume):
         if isinstance(item, tuple):
             emit(model=item[0], ours=item[1])
-        else:
-            emit(check=asdict(item))
-    emit(done=True)
+            continue
+        emit(check=asdict(item))
+        if item.name != "fmpy validate":
+            planned += 1
+        if item.fatal:
+            emit(resume=planned)
+            break
+    else:
+        emit(done=True)
     # No interpreter shutdown: an FMU whose Python finalization misbehaves would turn
     # a finished validation into a crash.
     os._exit(0)
@@ -1087,26 +1106,33 @@ def validate_fmu_file(path: Path, timeout: float = CHILD_TIMEOUT) -> FmuReport:
     contract finding when a contract check of another tool's FMU crashed)."""
     path = Path(path)
     report = FmuReport(str(path), path.stem)
-    cmd = [sys.executable, "-m", "uvms_cosim.fmi.validate", "--child", str(path)]
-    try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-        stdout, stderr, code = done.stdout, done.stderr, done.returncode
-    except subprocess.TimeoutExpired as exc:
-        stdout = exc.stdout.decode() if isinstance(exc.stdout, bytes) else exc.stdout or ""
-        stderr, code = "", None
-    current, kind, finished = "start", STANDARD, False
-    for line in stdout.splitlines():
-        if not line.startswith(_MARK):
-            continue
-        item = json.loads(line[len(_MARK):])
-        if "start" in item:
-            current, kind = item["start"], item["kind"]
-        elif "model" in item:
-            report.model, report.ours = item["model"], item["ours"]
-        elif "check" in item:
-            report.checks.append(Check(**item["check"]))
-        elif "done" in item:
-            finished = True
+    resume: int | None = 0
+    while resume is not None:
+        cmd = [sys.executable, "-m", "uvms_cosim.fmi.validate", "--child", str(path),
+               "--resume", str(resume)]
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+            stdout, stderr, code = done.stdout, done.stderr, done.returncode
+        except subprocess.TimeoutExpired as exc:
+            stdout = exc.stdout.decode() if isinstance(exc.stdout, bytes) else exc.stdout or ""
+            stderr, code = "", None
+        current, kind, finished, resume = "start", STANDARD, False, None
+        for line in stdout.splitlines():
+            if not line.startswith(_MARK):
+                continue
+            item = json.loads(line[len(_MARK):])
+            if "start" in item:
+                current, kind = item["start"], item["kind"]
+            elif "model" in item:
+                report.model, report.ours = item["model"], item["ours"]
+            elif "check" in item:
+                report.checks.append(Check(**item["check"]))
+            elif "resume" in item:
+                resume = item["resume"]
+            elif "done" in item:
+                finished = True
+        if code != 0:
+            break
     if finished and code == 0:
         return report
     if code is None:
@@ -1212,9 +1238,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      description="The per-FMU worker of uvms-cosim validate.")
     parser.add_argument("--child", type=Path, required=True, metavar="FMU",
                         help="run the checks of FMU in this process, reporting JSON lines")
+    parser.add_argument("--resume", type=int, default=0, metavar="N",
+                        help="leave out the first N checks of the FMU's plan (run before)")
     args = parser.parse_args(argv)
     try:
-        _child_main(args.child)
+        _child_main(args.child, args.resume)
     except Exception:
         traceback.print_exc()
         return 1
