@@ -194,6 +194,26 @@ def test_a_folder_filled_in_place_is_claimed_continued_or_replaced_with_force(tm
     assert sorted(p.name for p in tmp_path.iterdir()) == ["legacy", "sweep", "thesis"]
 
 
+def test_a_databases_companion_files_belong_to_it_and_no_other_file_does(tmp_path):
+    # SQLite keeps -wal and -shm beside a database while any connection to it is open,
+    # in this process or another: a manifest written then must not name them (they may
+    # be gone a moment later), nor may they make the folder someone else's.
+    sweep = tmp_path / "sweep"
+    assert claim_folder(sweep, ["uvms-cosim", "sweep"])
+    for name in ("sweep.sqlite", "sweep.sqlite-wal", "sweep.sqlite-shm", "notes.md-wal"):
+        (sweep / name).write_bytes(b"x")
+    write_manifest(sweep, ["uvms-cosim", "sweep"])
+    assert json.loads((sweep / MANIFEST).read_text())["files"] == [
+        "notes.md-wal", "sweep.sqlite"]
+    (sweep / "sweep.sqlite-wal").unlink()
+    (sweep / "sweep.sqlite-journal").write_bytes(b"x")
+    assert claim_folder(sweep, ["again"])
+    # A companion-like name of a file the manifest does not list is foreign.
+    (sweep / "results.csv-wal").write_bytes(b"mine")
+    refused(tmp_path, sweep, f"--out {sweep}: holds files that uvms-cosim did not write "
+            "(results.csv-wal); choose another --out, or add --force to replace it")
+
+
 # --------------------------------------------------------------------------- commands
 REPO = Path(__file__).resolve().parents[2]
 

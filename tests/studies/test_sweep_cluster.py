@@ -387,8 +387,11 @@ def test_cli_survives_ctrl_c_and_a_killed_client(fmu_dir, scenarios, tmp_path):
     # in it, so that the folder counts as the tool's own.
     manifest = json.loads((out / ".uvms-cosim.json").read_text(encoding="utf-8"))
     assert manifest["command"][:2] == ["uvms-cosim", "sweep"] and "--resume" in manifest["command"]
+    # (SQLite's -wal and -shm beside the store come and go with its connections, in any
+    # process, and are part of it.)
     assert manifest["files"] == sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
-                                       if p.is_file() and p.name != ".uvms-cosim.json")
+                                       if p.is_file() and p.name != ".uvms-cosim.json"
+                                       and not p.name.startswith("sweep.sqlite-"))
     assert "sweep.sqlite" in manifest["files"]
 
 

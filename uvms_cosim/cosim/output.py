@@ -37,6 +37,11 @@ WRITER = "uvms-cosim"
 ZIP_COMMENT = f"written by {WRITER}".encode()
 """The archive comment of every .ssp and .zip file the tool writes."""
 
+DATABASE_COMPANIONS = ("-wal", "-shm", "-journal")
+"""Suffixes of the files SQLite keeps beside a database while a connection to it is
+open (a sweep's store): part of that database, there one moment and gone the next,
+so a manifest neither lists them nor counts them as another's files."""
+
 
 def write_csv(path: Path, result: RunResult) -> None:
     """results.csv: ``time`` then one column per recorded variable, full precision."""
@@ -100,7 +105,14 @@ def foreign_entries(folder: Path) -> list[str]:
     listed = _manifest_files(folder / MANIFEST)
     if listed is None:
         return sorted(entry.name for entry in os.scandir(folder))
-    return [p for p in _files(folder) if p != MANIFEST and p not in listed]
+    return [p for p in _files(folder)
+            if p != MANIFEST and p not in listed and not _companion(p, listed)]
+
+
+def _companion(name: str, files: set[str] | Sequence[str]) -> bool:
+    """True for a database's companion file (see :data:`DATABASE_COMPANIONS`) of one of
+    ``files``."""
+    return any(name.endswith(s) and name[:-len(s)] in files for s in DATABASE_COMPANIONS)
 
 
 def _files(folder: Path) -> list[str]:
@@ -247,8 +259,10 @@ class Staging:
 
 
 def write_manifest(folder: Path, command: Sequence[str]) -> None:
-    """Write ``folder``'s manifest, listing every file in it now."""
-    files = [name for name in _files(folder) if name != MANIFEST]
+    """Write ``folder``'s manifest, listing every file in it now (a database's
+    companions aside)."""
+    present = [name for name in _files(folder) if name != MANIFEST]
+    files = [name for name in present if not _companion(name, present)]
     data = {"written_by": WRITER, "version": __version__, "command": list(command),
             "written": datetime.now(UTC).isoformat(timespec="seconds"), "files": files}
     (folder / MANIFEST).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
