@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -23,6 +24,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from uvms_cosim import __version__
+from uvms_cosim.fmi import build as build_module
 from uvms_cosim.fmi import components, model_description, readme, reference
 from uvms_cosim.fmi.build import embedded_modules
 from uvms_cosim.fmi.declarations import COMPONENTS
@@ -205,6 +207,23 @@ def test_fmus_embed_only_what_the_slave_needs(fmus):
     assert "resources/uvms_cosim_embedded/fmi/slave_base.py" in files
     assert not [f for f in files if "__pycache__" in f or f.endswith(".pyc")]
     assert "resources/uvms_cosim_embedded/model/closed_loop.py" not in files
+
+
+
+def test_the_embedded_modules_follow_an_edit_made_in_the_same_process(tmp_path, monkeypatch):
+    # The imports of each module are kept between calls (every command checks its FMUs
+    # against the sources); an edit that adds an import must still be seen.
+    package = tmp_path / "uvms_cosim"
+    shutil.copytree(Path(build_module.__file__).parents[1], package,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(build_module, "PACKAGE_DIR", package)
+    before = embedded_modules()
+    assert "model/closed_loop.py" not in before
+    trajectory = package / "model" / "trajectory.py"
+    trajectory.write_text(trajectory.read_text(encoding="utf-8")
+                          + "\nfrom . import closed_loop  # noqa\n", encoding="utf-8")
+    after = embedded_modules()
+    assert "model/closed_loop.py" in after and set(before) < set(after)
 
 
 SHADOW_CHILD = textwrap.dedent("""

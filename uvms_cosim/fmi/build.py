@@ -95,22 +95,43 @@ def embedded_modules(entry: str = SLAVE_ENTRY) -> list[str]:
         package = Path(rel).parent
         for parent in (package, *package.parents):
             todo.append(str(parent / "__init__.py") if str(parent) != "." else "__init__.py")
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if not isinstance(node, ast.ImportFrom) or node.level == 0:
-                continue
-            base = package
-            for _ in range(node.level - 1):
-                base = base.parent
-            parts = node.module.split(".") if node.module else []
-            target = base.joinpath(*parts)
-            candidates = [target] if parts else []
-            candidates += [target / alias.name for alias in node.names]
-            for cand in candidates:
-                if (PACKAGE_DIR / cand).with_suffix(".py").is_file():
-                    todo.append(str(cand.with_suffix(".py")))
-                elif (PACKAGE_DIR / cand / "__init__.py").is_file():
-                    todo.append(str(cand / "__init__.py"))
+        todo.extend(_imported_modules(rel))
     return sorted(str(Path(r)) for r in needed)
+
+
+_IMPORTS: dict[str, tuple[tuple[int, int], list[str]]] = {}
+"""The package modules each module imports, with the file's (mtime, size) they were
+read at: every command checks its FMUs against the sources (``source_digest``), and
+parsing the package once per FMU cost more than half a second."""
+
+
+def _imported_modules(rel: str) -> list[str]:
+    """Package-relative paths of the modules and packages that ``rel`` imports relatively."""
+    path = PACKAGE_DIR / rel
+    info = path.stat()
+    stamp = (info.st_mtime_ns, info.st_size)
+    known = _IMPORTS.get(str(path))
+    if known is not None and known[0] == stamp:
+        return known[1]
+    package = Path(rel).parent
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if not isinstance(node, ast.ImportFrom) or node.level == 0:
+            continue
+        base = package
+        for _ in range(node.level - 1):
+            base = base.parent
+        parts = node.module.split(".") if node.module else []
+        target = base.joinpath(*parts)
+        candidates = [target] if parts else []
+        candidates += [target / alias.name for alias in node.names]
+        for cand in candidates:
+            if (PACKAGE_DIR / cand).with_suffix(".py").is_file():
+                found.append(str(cand.with_suffix(".py")))
+            elif (PACKAGE_DIR / cand / "__init__.py").is_file():
+                found.append(str(cand / "__init__.py"))
+    _IMPORTS[str(path)] = (stamp, found)
+    return found
 
 
 def _stage(name: str, stage: Path, fmi_version: int = 2) -> Path:
