@@ -3,17 +3,25 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import GUARD
 
-from uvms_cosim.fmi.build import recorded_build, source_digest
-from uvms_cosim.fmi.stale import FmuDirError, check_fmu_dir, stale_reason
+from uvms_cosim.fmi.build import BUILD_RECORD, recorded_build, source_digest
+from uvms_cosim.fmi.stale import (
+    FmuDirError,
+    built_by_us,
+    check_fmu_dir,
+    ensure_fmus,
+    stale_reason,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -165,3 +173,59 @@ def test_every_command_refuses_an_fmu_dir_that_is_a_file_or_missing(tmp_path, co
         done = cli(*args, option, folder, cwd=tmp_path)
         assert (done.returncode, done.stderr) == (2, f"{prefix}{option} {folder}: {problem}\n")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fmus", "sweep.toml"]
+
+
+def foreign_copy(fmu: Path, target: Path, tool: str) -> None:
+    """``fmu`` as another tool would have written it: no build record, another
+    generationTool (the bytes of everything else unchanged)."""
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            if info.filename == BUILD_RECORD:
+                continue
+            data = src.read(info)
+            if info.filename == "modelDescription.xml":
+                data = re.sub(rb'generationTool="[^"]*"', f'generationTool="{tool}"'.encode(),
+                              data)
+            dst.writestr(info, data)
+
+
+def test_an_fmu_that_uvms_cosim_did_not_build_is_used_as_it_is(tmp_path, fmus):
+    # A user's own PDController.fmu (another tool's, or one edited by hand) under the
+    # built-in name is neither checked against the sources nor replaced.
+    fmu_dir = tmp_path / "mine"
+    fmu_dir.mkdir()
+    for name in ("JointTrajectory", "UvmsArm"):
+        shutil.copy2(fmus[name], fmu_dir)
+    foreign_copy(fmus["PDController"], fmu_dir / "PDController.fmu", "OtherTool 2.1")
+    stamp = {p.name: p.read_bytes() for p in fmu_dir.iterdir()}
+    scenario = tmp_path / "pd.toml"
+    text = (REPO / "scenarios" / "paper-pd.toml").read_text(encoding="utf-8")
+    scenario.write_text(text.replace("stop = 5.0", "stop = 0.05"), encoding="utf-8")
+    note = (f"using PDController.fmu in {fmu_dir} as it is: not built by uvms-cosim, so not "
+            "checked against the sources nor rebuilt\n")
+    for extra in ((), ("--no-rebuild",)):
+        done = cli("run", scenario, "--fmu-dir", fmu_dir, "--no-figures", "--quiet", "--out",
+                   "out", "--force", *extra, cwd=tmp_path)
+        assert (done.returncode, done.stderr) == (0, note)
+        assert {p.name: p.read_bytes() for p in fmu_dir.iterdir()} == stamp
+    # One that is not an FMU at all is kept too, and the run names it.
+    (fmu_dir / "PDController.fmu").write_text("my notes\n", encoding="utf-8")
+    done = cli("run", scenario, "--fmu-dir", fmu_dir, "--no-figures", "--quiet", "--out",
+               "out2", cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr.startswith(note)
+    assert str(fmu_dir / "PDController.fmu") in done.stderr.splitlines()[1]
+    assert (fmu_dir / "PDController.fmu").read_text(encoding="utf-8") == "my notes\n"
+    assert not (tmp_path / "out2").exists()
+
+
+def test_an_fmu_of_an_older_uvms_cosim_without_a_record_is_still_rebuilt(tmp_path, fmus):
+    fmu_dir = tmp_path / "old"
+    fmu_dir.mkdir()
+    old = fmu_dir / "PDController.fmu"
+    foreign_copy(fmus["PDController"], old, "uvms-cosim 0.0.9")
+    assert built_by_us(old) and stale_reason("PDController", old) == (
+        "built by an older version, no build digest recorded")
+    assert not built_by_us(tmp_path / "missing.fmu")
+    ensure_fmus(["PDController"], fmu_dir, say=lambda text: None)
+    assert recorded_build(old)["digest"] == source_digest("PDController", {"guard": True})

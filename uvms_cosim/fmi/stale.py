@@ -4,13 +4,17 @@ Every FMU the tool builds records what it was built from
 (:data:`~uvms_cosim.fmi.build.BUILD_RECORD`: a digest of its sources, the
 declaration table, the guard, the build options and the builder's Python). An FMU
 whose record differs from the checkout, or has none, is stale: running it would
-silently simulate other code than the checkout's.
+silently simulate other code than the checkout's. A file with a built-in FMU's name
+that the tool did not build (another tool's FMU, one edited by hand) is not the
+tool's to replace: it is used as it is.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+import xml.etree.ElementTree as ET
+import zipfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -36,6 +40,21 @@ def stale_reason(name: str, fmu: Path) -> str | None:
     if record.get("digest") != expected:
         return "built from other sources or another Python than this checkout's"
     return None
+
+
+def built_by_us(fmu: Path) -> bool:
+    """Whether uvms-cosim built the FMU file ``fmu``: it records its build, or (built by
+    a version that recorded none) its modelDescription names uvms-cosim as its
+    generation tool."""
+    if recorded_build(fmu) is not None:
+        return True
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, ET.ParseError):
+        return False
+    # What model_description.finalize writes: "uvms-cosim <version>".
+    return root.get("generationTool", "").startswith("uvms-cosim ")
 
 
 def folder_fmi_version(fmu_dir: Path) -> int:
@@ -81,7 +100,8 @@ def ensure_fmus(names: Iterable[str], fmu_dir: Path, *, rebuild: bool = True,
 
     Missing FMUs are built (for FMI 3.0 when the folder's other built-in FMUs are FMI
     3.0 builds); stale ones are rebuilt with the options they were built with, each
-    case said in one line. With ``rebuild=False`` a stale FMU is an error.
+    case said in one line. With ``rebuild=False`` a stale FMU is an error. A file the
+    tool did not build is used as it is, never rebuilt, and said in one line.
 
     Raises
     ------
@@ -93,13 +113,19 @@ def ensure_fmus(names: Iterable[str], fmu_dir: Path, *, rebuild: bool = True,
             print(text, file=sys.stderr)
     fmu_dir = Path(fmu_dir)
     names = sorted(set(names))
-    missing, stale = [], {}
+    missing, stale, foreign = [], {}, []
     for name in names:
         path = fmu_dir / f"{name}.fmu"
         if not path.is_file():
             missing.append(name)
+        elif not built_by_us(path):
+            foreign.append(name)
         elif (reason := stale_reason(name, path)) is not None:
             stale[name] = reason
+    if foreign:
+        files = ", ".join(f"{name}.fmu" for name in foreign)
+        say(f"using {files} in {fmu_dir} as {'it is' if len(foreign) == 1 else 'they are'}: "
+            "not built by uvms-cosim, so not checked against the sources nor rebuilt")
     if stale and not rebuild:
         reasons = "; ".join(sorted(set(stale.values())))
         raise FmuDirError(f"stale FMUs in {fmu_dir}: {', '.join(stale)} ({reasons}); rebuild "
