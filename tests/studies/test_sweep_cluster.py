@@ -30,6 +30,7 @@ from uvms_cosim.studies.sweep_store import SweepStore
 REPO = Path(__file__).resolve().parents[2]
 STOP = 0.3  # s: short cases, the machinery is under test, not the controllers
 IGNORED = {"wall_time", "realtime_factor"}  # timing, not results
+WORKER_RESTART = 180  # s: longest wait for a killed worker's replacement
 
 
 @pytest.fixture(scope="module")
@@ -230,7 +231,9 @@ def test_a_killed_worker_loses_no_case(client, fmu_dir, scenarios, tmp_path, mon
     assert (outcome.total, outcome.done, outcome.failed, outcome.pending) == (8, 8, 0, 0)
     rows = results(tmp_path / "out")
     assert len(rows) == 8 and all(r.runs == 1 for r in rows.values())
-    client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next test
+    # The nanny restarts it for the next test: a new process that imports Dask and
+    # numpy, which on a loaded 2-core machine took over a minute once.
+    client.wait_for_workers(2, timeout=WORKER_RESTART)
 
 
 def test_a_case_whose_worker_dies_every_time_is_recorded_as_failed(client, fmu_dir, scenarios,
@@ -263,7 +266,7 @@ def test_a_case_whose_worker_dies_every_time_is_recorded_as_failed(client, fmu_d
     assert rows[victim].error.startswith("the worker process died while running this case, "
                                          "several times (a crashing FMU?): ")
     assert all(r.status == "done" for cid, r in rows.items() if cid != victim)
-    client.wait_for_workers(2, timeout=60)  # the nannies restart them for the next test
+    client.wait_for_workers(2, timeout=WORKER_RESTART)  # the nannies restart them
 
 
 def self_signed(folder: Path) -> tuple[str, str]:
