@@ -12,6 +12,7 @@ import argparse
 import codecs
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -41,7 +42,7 @@ from .cosim.service import (
     prepare,
     ready_fmus,
 )
-from .fmi.stale import FmuDirError, check_fmu_dir
+from .fmi.stale import FmuDirError, built_by_us, check_fmu_dir
 from .studies.figures import Curves, write_figures
 from .studies.metrics import metrics_table
 from .studies.run_metrics import controller_of, pulse_of, run_metrics
@@ -60,12 +61,26 @@ FMI3_FMU_DIR = Path("build/fmus-fmi3")
 FMI3_STANDALONE_FMU_DIR = Path("build/fmus-fmi3-standalone")
 
 
-def build_command(out: Path, standalone: bool = False, fmi_version: int = 2) -> int:
+def build_command(out: Path, standalone: bool = False, fmi_version: int = 2,
+                  force: bool = False) -> int:
     """``uvms-cosim build``: build every built-in FMU into ``out``; the paths go to
-    stdout, each FMU's size to stderr."""
-    from .fmi.build import build_fmus
+    stdout, each FMU's size to stderr. An FMU file there that uvms-cosim did not build
+    is replaced only with ``force``."""
+    from .fmi.build import build_fmus, buildable
 
     check_fmu_dir(out, must_exist=False, option="--out")
+    targets = [Path(out) / f"{name}.fmu" for name in buildable(fmi_version)]
+    foreign = [p for p in targets if os.path.lexists(p) and not built_by_us(p)]
+    folders = [p for p in foreign if p.is_dir() and not p.is_symlink()]
+    if folders:
+        raise CommandError(f"--out {out}: {folders[0].name} is a folder, not an FMU file; "
+                           "move it away or choose another --out")
+    if foreign and not force:
+        names = [p.name for p in foreign]
+        listed = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+        it = "it" if len(names) == 1 else "them"
+        raise CommandError(f"--out {out}: holds {listed}, which uvms-cosim did not build; "
+                           f"choose another --out, or add --force to replace {it}")
     for path in build_fmus(Path(out), standalone=standalone, fmi_version=fmi_version):
         print(path)
         print(f"{path.name}: {path.stat().st_size / 1e6:.1f} MB", file=sys.stderr)
@@ -423,6 +438,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--standalone", action="store_true",
                    help="each FMU carries its own Python runtime and numpy, to run where "
                         "no Python is installed")
+    p.add_argument("--force", action="store_true",
+                   help="replace FMU files in --out that uvms-cosim did not build "
+                        "(its own builds are always replaced)")
     p = sub.add_parser("plot", help="draw the figures of results CSVs already on disk",
                        description="Draw the figures of run/compare from results CSVs "
                                    "(results.csv, the CSV of the libcosim runner, or one "
@@ -624,7 +642,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             default = {(2, False): DEFAULT_FMU_DIR, (2, True): STANDALONE_FMU_DIR,
                        (3, False): FMI3_FMU_DIR, (3, True): FMI3_STANDALONE_FMU_DIR
                        }[args.fmi_version, args.standalone]
-            return build_command(args.out or default, args.standalone, args.fmi_version)
+            return build_command(args.out or default, args.standalone, args.fmi_version,
+                                 args.force)
         if args.command == "validate":
             return validate_command(args.fmus, args.fmu_dir, not args.no_rebuild)
         if args.command == "export-ssp":

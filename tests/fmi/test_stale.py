@@ -229,3 +229,28 @@ def test_an_fmu_of_an_older_uvms_cosim_without_a_record_is_still_rebuilt(tmp_pat
     assert not built_by_us(tmp_path / "missing.fmu")
     ensure_fmus(["PDController"], fmu_dir, say=lambda text: None)
     assert recorded_build(old)["digest"] == source_digest("PDController", {"guard": True})
+
+
+def test_build_replaces_its_own_fmus_but_not_anothers_without_force(tmp_path, fmus):
+    out = tmp_path / "fmus"
+    out.mkdir()
+    shutil.copy2(fmus["JointTrajectory"], out)  # its own build: replaced without asking
+    (out / "PDController.fmu").write_text("my own\n", encoding="utf-8")
+    (out / "notes.md").write_text("keep\n", encoding="utf-8")
+    stamp = {p.name: p.read_bytes() for p in out.iterdir()}
+    done = cli("build", "--out", out, cwd=tmp_path)
+    assert (done.returncode, done.stderr) == (
+        2, f"uvms-cosim: error: --out {out}: holds PDController.fmu, which uvms-cosim did "
+        "not build; choose another --out, or add --force to replace it\n")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == stamp
+    (out / "UvmsArm.fmu").mkdir()
+    done = cli("build", "--out", out, "--force", cwd=tmp_path)
+    assert (done.returncode, done.stderr) == (
+        2, f"uvms-cosim: error: --out {out}: UvmsArm.fmu is a folder, not an FMU file; move "
+        "it away or choose another --out\n")
+    (out / "UvmsArm.fmu").rmdir()
+    done = cli("build", "--out", out, "--force", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert (out / "notes.md").read_text(encoding="utf-8") == "keep\n"
+    for name in ("JointTrajectory", "PDController"):
+        assert stale_reason(name, out / f"{name}.fmu") is None

@@ -336,6 +336,11 @@ def _guid(xml: bytes) -> str:
     return ET.fromstring(xml).get("guid")
 
 
+def buildable(fmi_version: int = 2) -> list[str]:
+    """The FMUs that can be built for ``fmi_version``: those with a slave module for it."""
+    return [n for n in COMPONENTS if slave_module(n, fmi_version).is_file()]
+
+
 def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None = None,
                *, guard: bool = True, standalone: bool = False,
                fmi_version: int = 2) -> list[Path]:
@@ -356,10 +361,7 @@ def build_fmus(out_dir: Path = Path("build/fmus"), names: Iterable[str] | None =
     """
     if fmi_version not in FMI_VERSIONS:
         raise ValueError(f"FMI version {fmi_version!r}: expected 2 or 3")
-    if names is None:
-        selected = [n for n in COMPONENTS if slave_module(n, fmi_version).is_file()]
-    else:
-        selected = list(names)
+    selected = buildable(fmi_version) if names is None else list(names)
     unknown = [n for n in selected if n not in COMPONENTS]
     if unknown:
         raise KeyError(f"unknown FMU(s) {unknown}; known: {list(COMPONENTS)}")
