@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -339,7 +340,10 @@ def test_sweep_on_a_dask_scheduler_and_worker_started_by_address(
 def done_count(store: Path) -> int:
     """Finished cases in a store, read as another process would (the CLI writes it)."""
     try:
-        with sqlite3.connect(store, timeout=5) as db:
+        # closing(): a connection's own "with" only commits, and the connection (in a
+        # reference cycle with its statement cache) would stay open until a garbage
+        # collection, keeping the store's -wal and -shm files beside it.
+        with contextlib.closing(sqlite3.connect(store, timeout=5)) as db:
             return db.execute("SELECT count(*) FROM cases WHERE status != 'pending'"
                               ).fetchone()[0]
     except sqlite3.OperationalError:  # not created yet
@@ -390,11 +394,10 @@ def test_cli_survives_ctrl_c_and_a_killed_client(fmu_dir, scenarios, tmp_path):
     # in it, so that the folder counts as the tool's own.
     manifest = json.loads((out / ".uvms-cosim.json").read_text(encoding="utf-8"))
     assert manifest["command"][:2] == ["uvms-cosim", "sweep"] and "--resume" in manifest["command"]
-    # (SQLite's -wal and -shm beside the store come and go with its connections, in any
-    # process, and are part of it.)
+    # Every connection to the store is closed by now, so SQLite's -wal and -shm beside
+    # it are gone: the manifest lists every file there is.
     assert manifest["files"] == sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
-                                       if p.is_file() and p.name != ".uvms-cosim.json"
-                                       and not p.name.startswith("sweep.sqlite-"))
+                                       if p.is_file() and p.name != ".uvms-cosim.json")
     assert "sweep.sqlite" in manifest["files"]
 
 
