@@ -226,6 +226,37 @@ def test_the_embedded_modules_follow_an_edit_made_in_the_same_process(tmp_path, 
     assert "model/closed_loop.py" in after and set(before) < set(after)
 
 
+
+def test_an_fmu_whose_zipping_is_interrupted_leaves_the_previous_one_and_no_part_file(
+        tmp_path, monkeypatch):
+    folder = tmp_path / "unzipped"
+    for name in ("a.txt", "b.txt", "c.txt"):
+        (folder / "resources").mkdir(parents=True, exist_ok=True)
+        (folder / "resources" / name).write_text(name, encoding="utf-8")
+    out = tmp_path / "fmus"
+    out.mkdir()
+    target = out / "Model.fmu"
+    target.write_bytes(b"the previous build")
+    real = zipfile.ZipFile.writestr
+    written = []
+
+    def interrupted(self, info, data, *args, **kwargs):
+        if len(written) == 2:
+            raise KeyboardInterrupt
+        written.append(info)
+        return real(self, info, data, *args, **kwargs)
+
+    monkeypatch.setattr(zipfile.ZipFile, "writestr", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        build_module._zip_dir(folder, target)
+    assert written and sorted(p.name for p in out.iterdir()) == ["Model.fmu"]
+    assert target.read_bytes() == b"the previous build"
+    monkeypatch.setattr(zipfile.ZipFile, "writestr", real)
+    build_module._zip_dir(folder, target)
+    with zipfile.ZipFile(target) as zf:
+        assert zf.namelist() == ["resources/a.txt", "resources/b.txt", "resources/c.txt"]
+
+
 SHADOW_CHILD = textwrap.dedent("""
     import multiprocessing, sys
     from fmpy import extract

@@ -182,17 +182,21 @@ def _zip_dir(folder: Path, target: Path) -> None:
     # One part file per process: commands that rebuild a stale FMU at the same time
     # must not write into each other's file; the last complete one wins.
     tmp = target.with_name(f".{target.name}.{os.getpid()}.part")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for path in files:
-            info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=_ZIP_DATE)
-            # The packed runtime is deflated inside: stored, a host unzipping the FMU
-            # copies it instead of inflating it again for nothing.
-            stored = info.filename == f"resources/{PACKED}"
-            info.compress_type = zipfile.ZIP_STORED if stored else zipfile.ZIP_DEFLATED
-            mode = 0o755 if path.suffix in (".so", ".dll", ".dylib") else 0o644
-            info.external_attr = (0o100000 | mode) << 16
-            zf.writestr(info, path.read_bytes())
-    tmp.replace(target)
+    try:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for path in files:
+                info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=_ZIP_DATE)
+                # The packed runtime is deflated inside: stored, a host unzipping the FMU
+                # copies it instead of inflating it again for nothing.
+                stored = info.filename == f"resources/{PACKED}"
+                info.compress_type = zipfile.ZIP_STORED if stored else zipfile.ZIP_DEFLATED
+                mode = 0o755 if path.suffix in (".so", ".dll", ".dylib") else 0o644
+                info.external_attr = (0o100000 | mode) << 16
+                zf.writestr(info, path.read_bytes())
+        tmp.replace(target)
+    except BaseException:  # failed or interrupted: no part file left in the folder
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _forget_staged_modules(slave: str, before_modules: set[str], before_path: list[str]
