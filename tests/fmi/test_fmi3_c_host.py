@@ -47,12 +47,13 @@ def fmu3_dirs(fmus3, tmp_path_factory) -> dict[str, Path]:
     return folders
 
 
-def compile_host3(out: Path) -> Path:
-    """tests/c_host/host3.c compiled into the program ``out``."""
+def compile_host3(out: Path, source: Path = HOST3_SOURCE) -> Path:
+    """tests/c_host/host3.c (or another FMI 3.0 host ``source``) compiled into the
+    program ``out``."""
     from uvms_cosim.fmi.guard3.build import fmi3_header_dir
 
     subprocess.run(["gcc", "-std=gnu11", "-O2", "-Wall", "-Wextra", "-Werror",
-                    f"-I{fmi3_header_dir()}", str(HOST3_SOURCE), "-o", str(out), "-ldl",
+                    f"-I{fmi3_header_dir()}", str(source), "-o", str(out), "-ldl",
                     "-lm", "-lpthread"], check=True, capture_output=True, text=True)
     return out
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from uvms_cosim.fmi import runtime
+from uvms_cosim.fmi.arrays import fmi3_variables
 from uvms_cosim.fmi.declarations import COMPONENTS
 
 pytestmark = [pytest.mark.fmi, pytest.mark.slow]
@@ -279,29 +280,25 @@ def test_paper_loop_on_standalone_fmus_in_a_python_host(standalone, fmus, tmp_pa
     assert results["standalone"] == results["normal"]
 
 
-def _expand(name: str, variable: str) -> list[tuple[str, int]]:
-    """(name, value reference) of scalar `variable` or of each element of array
-    `variable` of FMU `name`."""
-    found = [(v.name, vr) for vr, v in enumerate(COMPONENTS[name].variables)
-             if v.name == variable or v.name.startswith(variable + "[")]
+def _references(name: str, variable: str, fmi_version: int) -> list[tuple[int, list[str]]]:
+    """The value references of `variable` of FMU `name`, each with the scalar names of
+    the declaration table it carries: one per element of a vector in FMI 2.0, one for
+    the whole array in FMI 3.0."""
+    component = COMPONENTS[name]
+    if fmi_version == 3:
+        found = [(vr, [component.variables[e].name for e in a.elements])
+                 for vr, a in enumerate(fmi3_variables(component)) if a.name == variable]
+    else:
+        found = [(vr, [v.name]) for vr, v in enumerate(component.variables)
+                 if v.name == variable or v.name.startswith(variable + "[")]
     assert found, (name, variable)
     return found
 
 
-def paper_wiring(fmus: dict[str, Path]) -> tuple[str, list[str]]:
-    """The wiring file of tests/c_host/loop.c for the paper NN loop of
-    scenarios/paper-nn.toml, with a PD controller fed the same signals beside it (its
-    voltages recorded, not applied), so that all four FMUs run in one process; and the
-    names of the recorded columns."""
+def paper_with_pd(pd_parameters: dict[str, float] | None = None) -> dict:
+    """scenarios/paper-nn.toml with a PD controller `pd` fed the same signals beside the
+    NN controller (its voltages recorded, not applied), with `pd_parameters` if given."""
     scenario = tomllib.loads((REPO / "scenarios" / "paper-nn.toml").read_text())
-    models = {instance: spec["fmu"] for instance, spec in scenario["components"].items()}
-    models["pd"] = "PDController"
-    lines = []
-    for instance, name in models.items():
-        fmu = fmus[name]
-        guid = ET.parse(fmu / "modelDescription.xml").getroot().get("guid")
-        lines.append(f"fmu {instance} {fmu / 'binaries' / 'linux64' / f'{name}.so'} "
-                     f"{(fmu / 'resources').as_uri()} {guid}")
     pd_inputs = {v.name.split("[")[0] for v in COMPONENTS["PDController"].variables
                  if v.causality == "input"}
     pairs = [tuple(c) for c in scenario["connections"]]
@@ -309,17 +306,54 @@ def paper_wiring(fmus: dict[str, Path]) -> tuple[str, list[str]]:
     # go to the plant.
     pairs[-1:-1] = [(src, "pd." + dst.split(".")[1]) for src, dst in pairs
                     if dst.startswith("ctrl.") and dst.split(".")[1] in pd_inputs]
-    for src, dst in pairs:
+    scenario["connections"] = [list(pair) for pair in pairs]
+    scenario["components"]["pd"] = {"fmu": "PDController"}
+    if pd_parameters:
+        scenario["components"]["pd"]["parameters"] = pd_parameters
+    return scenario
+
+
+def paper_wiring(fmus: dict[str, Path], fmi_version: int = 2, scenario: dict | None = None
+                 ) -> tuple[str, list[str]]:
+    """The wiring file of tests/c_host/loop.c (``fmi_version`` 3: loop3.c) for the loop
+    of `scenario` (default :func:`paper_with_pd`), so that all four FMUs run in one
+    process; and the names of the recorded columns (those of the master's results)."""
+    scenario = scenario or paper_with_pd()
+    models = {instance: spec["fmu"] for instance, spec in scenario["components"].items()}
+    lines = []
+    for instance, name in models.items():
+        fmu = fmus[name]
+        root = ET.parse(fmu / "modelDescription.xml").getroot()
+        if fmi_version == 3:
+            lines.append(f"fmu {instance} {fmu / 'binaries' / 'x86_64-linux' / f'{name}.so'} "
+                         f"{fmu / 'resources'}/ {root.get('instantiationToken')}")
+        else:
+            lines.append(f"fmu {instance} {fmu / 'binaries' / 'linux64' / f'{name}.so'} "
+                         f"{(fmu / 'resources').as_uri()} {root.get('guid')}")
+    for instance, spec in scenario["components"].items():
+        for variable, value in spec.get("parameters", {}).items():
+            values = value if isinstance(value, list) else [value]
+            references = _references(models[instance], variable, fmi_version)
+            if fmi_version == 3:  # an array is one reference, set with all its values
+                lines.append(f"set {instance} {references[0][0]} "
+                             + " ".join(map(repr, values)))
+            else:
+                lines += [f"set {instance} {vr} {v!r}"
+                          for (vr, _), v in zip(references, values, strict=True)]
+    # FMI 3.0: a connection and a record carry the number of values of the reference.
+    count = (lambda names: f" {len(names)}") if fmi_version == 3 else (lambda names: "")
+    for src, dst in scenario["connections"]:
         (a, x), (b, y) = src.split("."), dst.split(".")
-        for (_, vr_from), (_, vr_to) in zip(_expand(models[a], x), _expand(models[b], y),
-                                            strict=True):
-            lines.append(f"connect {a} {vr_from} {b} {vr_to}")
+        for (vr_from, names), (vr_to, _) in zip(_references(models[a], x, fmi_version),
+                                                _references(models[b], y, fmi_version),
+                                                strict=True):
+            lines.append(f"connect {a} {vr_from} {b} {vr_to}{count(names)}")
     columns = []
     for instance, variable in (("plant", "q"), ("traj", "q_d"), ("ctrl", "u_e"),
                                ("pd", "u_e")):
-        for name, vr in _expand(models[instance], variable):
-            lines.append(f"record {instance} {vr}")
-            columns.append(f"{instance}.{name}")
+        for vr, names in _references(models[instance], variable, fmi_version):
+            lines.append(f"record {instance} {vr}{count(names)}")
+            columns += [f"{instance}.{name}" for name in names]
     return "\n".join(lines) + "\n", columns
 
 

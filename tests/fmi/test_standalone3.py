@@ -12,12 +12,22 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from test_fmi3_c_host import _fmpy_rows, _rows, _size, _token, _vr, compile_host3
+from test_fmi3_c_host import (
+    HOST3_SOURCE,
+    _fmpy_rows,
+    _rows,
+    _size,
+    _token,
+    _vr,
+    compile_host3,
+)
 from test_standalone import (
     _damage_crc,
     needs_namespace,
     newer_pythons,
     packed_copy,
+    paper_wiring,
+    paper_with_pd,
     run_without_python,
     unzip_fmus,
 )
@@ -51,6 +61,12 @@ def normal3(fmus3, tmp_path_factory) -> dict[str, Path]:
 def host3(tmp_path_factory) -> Path:
     # Outside the venv and the Python installations, which the tests hide.
     return compile_host3(tmp_path_factory.mktemp("host3") / "host3")
+
+
+@pytest.fixture(scope="module")
+def loop3(tmp_path_factory) -> Path:
+    return compile_host3(tmp_path_factory.mktemp("loop3") / "loop3",
+                         HOST3_SOURCE.with_name("loop3.c"))
 
 
 def _inputs(name: str) -> dict[str, list[float]]:
@@ -316,3 +332,103 @@ def test_paper_run_through_standalone3_fmus_equals_the_normal_fmi3_run(standalon
         results[label] = (out / "results.csv").read_bytes()
     assert results["standalone"] == results["normal"]
     assert len(results["normal"].splitlines()) == 502  # header, t = 0 and 500 steps
+
+
+def _scenario_toml(scenario: dict) -> str:
+    """The TOML text of `scenario` (strings, numbers, their lists; tables of them)."""
+    def table(name: str, entries: dict) -> list[str]:
+        lines = [f"[{name}]"] if name else []
+        lines += [f"{k} = {json.dumps(v)}" for k, v in entries.items()
+                  if not isinstance(v, dict)]
+        for k, v in entries.items():
+            if isinstance(v, dict):
+                lines += table(f"{name}.{k}" if name else k, v)
+        return lines
+
+    return "\n".join(table("", scenario)) + "\n"
+
+
+PD_GAINS = {"lambda1": 150.0, "lambda2": 250.0}
+"""The gains of the PD controller beside the NN loop, set in initialization mode: not
+its defaults, so that a set the FMU ignored would show."""
+
+
+def _loop3_run(loop3: Path, wiring: str, folder: Path, hide_python: bool
+               ) -> subprocess.CompletedProcess:
+    """loop3 on `wiring` (written into `folder`) for 1 s at 1 ms, in a clean
+    environment; `hide_python`: with every Python installation hidden too."""
+    (folder / "wiring.txt").write_text(wiring)
+    command = [str(loop3), str(folder / "wiring.txt"), "0.001", "1"]
+    if hide_python:
+        return run_without_python(command)
+    # The normal build's guard finds the builder's libpython through its rpath.
+    return subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", *command],
+                          capture_output=True, text=True, timeout=300)
+
+
+@needs_namespace
+def test_four_standalone3_fmus_in_one_c_process_without_python(standalone3, normal3, fmus3,
+                                                               loop3, tmp_path):
+    """The paper NN loop with a PD controller beside it for 1 s in a C master, all four
+    standalone FMI 3.0 FMUs in one process: the first starts the bundled Python, the
+    others share it; the normal build's results bit for bit, and the Python master's
+    FMI 3.0 run of the same loop to 1e-12."""
+    scenario = paper_with_pd(PD_GAINS)
+    runs = {}
+    for label, fmus in (("standalone", standalone3), ("normal", normal3)):
+        if label == "standalone":  # each runtime still packed, as a host unzips them
+            fmus = {spec["fmu"]: packed_copy(fmus[spec["fmu"]], tmp_path / "packed" / spec["fmu"])
+                    for spec in scenario["components"].values()}
+        wiring, columns = paper_wiring(fmus, 3, scenario)
+        (tmp_path / label).mkdir()
+        done = _loop3_run(loop3, wiring, tmp_path / label, label == "standalone")
+        assert done.returncode == 0, done.stderr
+        assert done.stderr == ("no python\n" if label == "standalone" else "")
+        runs[label] = done.stdout
+    assert runs["standalone"] == runs["normal"]
+    # Only the plant, instantiated first, unpacked its runtime.
+    assert [p.name for p in sorted((tmp_path / "packed").iterdir())
+            if (p / "resources" / runtime.RUNTIME_DIR).exists()] == ["UvmsArm"]
+    rows = [[float(x) for x in line.split(",")] for line in runs["normal"].splitlines()]
+    assert len(rows) == 1001 and rows[-1][0] == 1.0
+    assert {len(row) for row in rows} == {1 + len(columns)}
+
+    (tmp_path / "paper-nn-pd.toml").write_text(_scenario_toml(scenario))
+    out = tmp_path / "master"
+    done = subprocess.run([sys.executable, "-m", "uvms_cosim", "run",
+                           str(tmp_path / "paper-nn-pd.toml"), "--no-figures", "--quiet",
+                           "--stop", "1", "--fmu-dir", str(next(iter(fmus3.values())).parent),
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    header, *lines = (out / "results.csv").read_text().splitlines()
+    master = [[float(x) for x in line.split(",")] for line in lines]
+    assert [row[0] for row in rows] == [m[0] for m in master]
+    for k, column in enumerate(columns, start=1):
+        j = header.split(",").index(column)
+        assert max(abs(row[k] - m[j]) for row, m in zip(rows, master)) <= 1e-12, column
+    # The PD controller beside the loop took its gains and answered.
+    pd = columns.index("pd.u_e[1]") + 1
+    assert any(row[pd] != 0.0 for row in rows)
+
+
+def test_loop3_names_the_failing_call_and_its_instance(normal3, loop3, tmp_path):
+    wiring, _ = paper_wiring(normal3, 3)
+    token = _token(normal3["PDController"])
+    refused = wiring.replace(f" {token}\n", " another-build\n")
+    assert refused != wiring
+    done = _loop3_run(loop3, refused, tmp_path, hide_python=False)
+    assert (done.returncode, done.stdout) == (1, "")
+    assert done.stderr.splitlines() == [
+        "[Error] pd (logStatusError): fmi3InstantiateCoSimulation: instance 'pd': "
+        f"instantiationToken 'another-build' is not this FMU's '{token}' (another build "
+        "of PDController?)",
+        "loop3: fmi3InstantiateCoSimulation of pd returned NULL"]
+
+    # A Float64 set of an Int32 parameter, in initialization mode.
+    strips = _vr("UvmsArm", "strips")
+    done = _loop3_run(loop3, wiring + f"set plant {strips} 3\n", tmp_path, hide_python=False)
+    assert (done.returncode, done.stdout) == (1, "")
+    assert done.stderr.splitlines() == [
+        f"[Error] plant (logStatusError): fmi3SetFloat64: 'strips' (value reference {strips}) "
+        "is a Int32 variable; use fmi3GetInt32/fmi3SetInt32",
+        "loop3: fmi3SetFloat64 of plant returned Error"]
