@@ -374,11 +374,12 @@ def test_four_standalone3_fmus_in_one_c_process_without_python(standalone3, norm
     others share it; the normal build's results bit for bit, and the Python master's
     FMI 3.0 run of the same loop to 1e-12."""
     scenario = paper_with_pd(PD_GAINS)
+    models = [spec["fmu"] for spec in scenario["components"].values()]
+    # Each runtime still packed, as a host unzips the FMUs.
+    packed = {name: packed_copy(standalone3[name], tmp_path / "packed" / name)
+              for name in models}
     runs = {}
-    for label, fmus in (("standalone", standalone3), ("normal", normal3)):
-        if label == "standalone":  # each runtime still packed, as a host unzips them
-            fmus = {spec["fmu"]: packed_copy(fmus[spec["fmu"]], tmp_path / "packed" / spec["fmu"])
-                    for spec in scenario["components"].values()}
+    for label, fmus in (("standalone", packed), ("normal", normal3)):
         wiring, columns = paper_wiring(fmus, 3, scenario)
         (tmp_path / label).mkdir()
         done = _loop3_run(loop3, wiring, tmp_path / label, label == "standalone")
