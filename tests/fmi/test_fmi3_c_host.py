@@ -155,7 +155,7 @@ def test_c_host_set_of_wrong_type_is_refused(fmu3_dirs, host3):
     done = run_host3(host3, fmu3_dirs["UvmsArm"], "UvmsArm",
                      ["-i", f"{w_min}=7", "-o", "1:3"])
     assert done.returncode == 1
-    assert (f"fmi3SetInt32: 'w_min' (value reference {w_min}) is a Float64 variable; use "
+    assert (f"fmi3SetInt32: 'w_min' (value reference {w_min}) is of type Float64; use "
             "fmi3GetFloat64/fmi3SetFloat64") in done.stderr
 
 

@@ -187,11 +187,11 @@ BAD_CALLS = {
         "Real values are accepted"),
     "Integer set as Real": (
         "initialization", lambda s: s.setReal([N], [2.0]),
-        "fmi2SetReal: 'n' (value reference 3) is a Integer variable; use "
+        "fmi2SetReal: 'n' (value reference 3) is of type Integer; use "
         "fmi2GetInteger/fmi2SetInteger"),
     "Real read as Integer": (
         "step", lambda s: s.getInteger([Y]),
-        "fmi2GetInteger: 'y' (value reference 1) is a Real variable; use "
+        "fmi2GetInteger: 'y' (value reference 1) is of type Real; use "
         "fmi2GetReal/fmi2SetReal"),
     "Boolean neither true nor false": (
         "initialization", lambda s: _set_boolean_raw(s, ON, 7),

@@ -431,5 +431,5 @@ def test_loop3_names_the_failing_call_and_its_instance(normal3, loop3, tmp_path)
     assert (done.returncode, done.stdout) == (1, "")
     assert done.stderr.splitlines() == [
         f"[Error] plant (logStatusError): fmi3SetFloat64: 'strips' (value reference {strips}) "
-        "is a Int32 variable; use fmi3GetInt32/fmi3SetInt32",
+        "is of type Int32; use fmi3GetInt32/fmi3SetInt32",
         "loop3: fmi3SetFloat64 of plant returned Error"]

@@ -513,7 +513,7 @@ static fmi3Status check_references(instance_t *g, const char *function, int type
                              "references 0 to %d", function, vr[i], GUARD_N_VARIABLES - 1);
         const guard_variable *v = &GUARD_VARIABLES[vr[i]];
         if (v->type != type)
-            return reject(g, "%s: '%s' (value reference %u) is a %s variable; use "
+            return reject(g, "%s: '%s' (value reference %u) is of type %s; use "
                              "fmi3Get%s/fmi3Set%s", function, v->name, vr[i],
                           TYPE_NAMES[v->type], TYPE_NAMES[v->type], TYPE_NAMES[v->type]);
         expected += v->size;
