@@ -269,16 +269,7 @@ def build_fmu(name: str, out_dir: Path = Path("build/fmus"), *, guard: bool = Tr
         # the model description is final and before it is zipped again.
         guarded = guard and install_guard(unzipped, component, guid,
                                           standalone=runtime is not None)
-        if runtime is not None:
-            runtime.install(unzipped)
-        write_documentation(unzipped, name, standalone=runtime is not None)
-        options: dict[str, object] = {"guard": guarded}
-        if runtime is not None:
-            options["standalone"] = True
-        _write_record(unzipped, name, options)
-        target = out_dir / f"{name}.fmu"
-        _zip_dir(unzipped, target)
-    return target
+        return _complete(unzipped, name, out_dir, guarded, runtime, 2)
 
 
 def _build_fmu3(name: str, out_dir: Path, *, guard: bool, runtime: Runtime | None) -> Path:
@@ -305,15 +296,26 @@ def _build_fmu3(name: str, out_dir: Path, *, guard: bool, runtime: Runtime | Non
         md_path.write_bytes(model_description(component, md_path.read_bytes()))
         guarded = guard and install_guard3(unzipped, component,
                                            standalone=runtime is not None)
-        if runtime is not None:
-            runtime.install(unzipped)
-        write_documentation(unzipped, name, standalone=runtime is not None, fmi_version=3)
-        options: dict[str, object] = {"guard": guarded, "fmi_version": 3}
-        if runtime is not None:
-            options["standalone"] = True
-        _write_record(unzipped, name, options)
-        target = out_dir / f"{name}.fmu"
-        _zip_dir(unzipped, target)
+        return _complete(unzipped, name, out_dir, guarded, runtime, 3)
+
+
+def _complete(unzipped: Path, name: str, out_dir: Path, guarded: bool,
+              runtime: Runtime | None, fmi_version: int) -> Path:
+    """The last steps of both builds, on the unzipped FMU with its final model
+    description and guard: the runtime, the documentation, the build record, the zip
+    into ``out_dir``; returns the FMU's path."""
+    if runtime is not None:
+        runtime.install(unzipped)
+    write_documentation(unzipped, name, standalone=runtime is not None,
+                        fmi_version=fmi_version)
+    options: dict[str, object] = {"guard": guarded}
+    if fmi_version == 3:
+        options["fmi_version"] = 3
+    if runtime is not None:
+        options["standalone"] = True
+    _write_record(unzipped, name, options)
+    target = out_dir / f"{name}.fmu"
+    _zip_dir(unzipped, target)
     return target
 
 
