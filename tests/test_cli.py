@@ -10,6 +10,7 @@ import io
 import json
 import os
 import pty
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -301,3 +302,17 @@ def test_paper_comparison_shape(tmp_path, fmu_dir):
     assert 0.25 < pd["rms_e"][0] < 0.40
     assert nn["rms_e"][0] < pd["rms_e"][0] / 10
     assert max(nn["peak_u"]) > 5 * max(pd["peak_u"])
+
+
+@pytest.mark.fmi
+def test_compare_makes_every_scenarios_fmus_ready_at_once(tmp_path, fmu_dir):
+    # The missing FMUs of both scenarios are built in one go, said in one line.
+    folder = tmp_path / "fmus"
+    folder.mkdir()
+    for name in ("NNController", "UvmsArm"):
+        shutil.copy2(fmu_dir / f"{name}.fmu", folder)
+    done = cli("compare", SCENARIOS / "paper-nn.toml", SCENARIOS / "paper-pd.toml", "--out",
+               tmp_path / "cmp", "--fmu-dir", folder, "--stop", "0.05", "--no-figures",
+               "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == f"building JointTrajectory, PDController into {folder}\n"

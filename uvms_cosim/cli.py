@@ -279,6 +279,9 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
     """
     out = Path(out) if out is not None else Path("results") / "compare"
     check_target(out, force=force)
+    if not in_process:  # the FMUs of every scenario built or rebuilt at once, said once
+        ready_fmus(sorted({name for s in scenarios for name in builtin_names(load_scenario(s))}),
+                   fmu_dir, rebuild)
     prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir, stop=stop, step=step,
                         strict=strict, rebuild=rebuild) for s in scenarios]
     for p in prepared:
