@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from uvms_cosim.cosim.scenario import load_scenario
+from uvms_cosim.studies import sweep_report
 from uvms_cosim.studies.sweep import (
     Progress,
     SweepError,
@@ -174,6 +175,27 @@ def test_reports_summaries_and_rerunnable_worst_case(tmp_path):
     assert worst.experiment.stop == 0.5
     assert worst.components["plant"].parameters == {"m[3]": 4.0, "seed": 3}
     assert worst.components["ctrl"].fmu == "PDController"
+
+
+
+def test_reports_whose_drawing_fails_leave_the_previous_ones_whole(tmp_path, monkeypatch):
+    spec = load_sweep(sweep_file(tmp_path, "[seeds]\ncount = 2\n"))
+    cases = expand_cases(spec)
+    with SweepStore.open(tmp_path / "out" / "sweep.sqlite") as store:
+        store.add_cases(cases)
+        for c in cases:
+            store.record(c.case_id, "done", {"rms_ee": 1.0, "energy": 2.0})
+        rows = store.rows()
+    write_reports(spec, rows, tmp_path / "out")
+    before = {p.name: p.read_bytes() for p in (tmp_path / "out").iterdir()}
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt  # a Ctrl-C while the box plots are drawn
+
+    monkeypatch.setattr(sweep_report, "box_plots", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_reports(spec, rows[:1], tmp_path / "out")
+    assert {p.name: p.read_bytes() for p in (tmp_path / "out").iterdir()} == before
 
 
 def test_summary_tables_count_the_failed_cases_in_every_row(tmp_path):

@@ -17,7 +17,10 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import re
+import shutil
+import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -316,16 +319,32 @@ def _safe(name: str) -> str:
 def write_reports(spec, rows: Sequence[CaseRow], out_dir: str | Path) -> list[Path]:
     """Write every report of a sweep into ``out_dir``; return the files written.
 
+    The reports are written into a hidden folder inside ``out_dir`` first and each is
+    then put in place by a rename, so that a failure or a Ctrl-C while they are drawn
+    leaves the previous reports whole.
+
     Parameters
     ----------
     spec : the :class:`uvms_cosim.studies.sweep.SweepSpec`.
     rows : the store's rows of the sweep's cases.
     out_dir : destination folder.
     """
-    from .metrics import UNITS
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".reports.", dir=out_dir))
+    try:
+        drawn = _draw_reports(spec, rows, staging)
+        for path in drawn:
+            os.replace(path, out_dir / path.name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return [out_dir / path.name for path in drawn]
+
+
+def _draw_reports(spec, rows: Sequence[CaseRow], out_dir: Path) -> list[Path]:
+    """:func:`write_reports` into the (empty) folder ``out_dir``."""
+    from .metrics import UNITS
+
     written = [write_csv(rows, out_dir / "cases.csv")]
     targets = _grid_targets(spec)
     tables = {"By scenario": summarize(rows, spec.summary)}
