@@ -214,6 +214,25 @@ def test_a_databases_companion_files_belong_to_it_and_no_other_file_does(tmp_pat
             "(results.csv-wal); choose another --out, or add --force to replace it")
 
 
+
+def test_a_manifest_rewrite_cut_short_leaves_the_previous_manifest(tmp_path, monkeypatch):
+    sweep = tmp_path / "sweep"
+    assert claim_folder(sweep, ["uvms-cosim", "sweep"])
+    previous = (sweep / MANIFEST).read_bytes()
+    real = Path.write_text
+
+    def cut_short(self, text, *args, **kwargs):
+        real(self, text[:10], *args, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", cut_short)
+    with pytest.raises(KeyboardInterrupt):
+        write_manifest(sweep, ["uvms-cosim", "sweep", "--resume"])
+    monkeypatch.setattr(Path, "write_text", real)
+    assert sorted(p.name for p in sweep.iterdir()) == [MANIFEST]
+    assert (sweep / MANIFEST).read_bytes() == previous
+
+
 # --------------------------------------------------------------------------- commands
 REPO = Path(__file__).resolve().parents[2]
 

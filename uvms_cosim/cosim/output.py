@@ -265,7 +265,15 @@ def write_manifest(folder: Path, command: Sequence[str]) -> None:
     files = [name for name in present if not _companion(name, present)]
     data = {"written_by": WRITER, "version": __version__, "command": list(command),
             "written": datetime.now(UTC).isoformat(timespec="seconds"), "files": files}
-    (folder / MANIFEST).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    # Rewritten in place at the end of a sweep: a half-written manifest would make the
+    # folder someone else's, so it is written aside and renamed.
+    part = folder / f"{MANIFEST}.{os.getpid()}.part"
+    try:
+        part.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+        os.replace(part, folder / MANIFEST)
+    except BaseException:
+        part.unlink(missing_ok=True)
+        raise
 
 
 def claim_folder(out: str | Path, command: Sequence[str], *, force: bool = False,
