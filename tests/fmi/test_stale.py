@@ -14,7 +14,12 @@ import numpy as np
 import pytest
 from conftest import GUARD
 
-from uvms_cosim.fmi.build import BUILD_RECORD, recorded_build, source_digest
+from uvms_cosim.fmi.build import (
+    BUILD_RECORD,
+    changed_since_built,
+    recorded_build,
+    source_digest,
+)
 from uvms_cosim.fmi.stale import (
     FmuDirError,
     built_by_us,
@@ -208,6 +213,23 @@ def test_an_fmu_that_uvms_cosim_did_not_build_is_used_as_it_is(tmp_path, fmus):
                    "out", "--force", *extra, cwd=tmp_path)
         assert (done.returncode, done.stderr) == (0, note)
         assert {p.name: p.read_bytes() for p in fmu_dir.iterdir()} == stamp
+    # One of its own FMUs changed after its build (a start value edited by hand, the
+    # build record kept) is the user's now: used as it is, not rebuilt over.
+    edited = fmu_dir / "PDController.fmu"
+    with zipfile.ZipFile(fmus["PDController"]) as src, \
+            zipfile.ZipFile(edited, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "modelDescription.xml":
+                data = data.replace(b'name="lambda1"', b'name="lambda1" ', 1)
+            dst.writestr(info, data)
+    assert recorded_build(edited) is not None and changed_since_built(edited)
+    assert not built_by_us(edited) and built_by_us(fmus["PDController"])
+    stamp = {p.name: p.read_bytes() for p in fmu_dir.iterdir()}
+    done = cli("run", scenario, "--fmu-dir", fmu_dir, "--no-figures", "--quiet", "--out",
+               "out", "--force", cwd=tmp_path)
+    assert (done.returncode, done.stderr) == (0, note)
+    assert {p.name: p.read_bytes() for p in fmu_dir.iterdir()} == stamp
     # One that is not an FMU at all is kept too, and the run names it.
     (fmu_dir / "PDController.fmu").write_text("my notes\n", encoding="utf-8")
     done = cli("run", scenario, "--fmu-dir", fmu_dir, "--no-figures", "--quiet", "--out",

@@ -31,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -175,10 +176,15 @@ def install_guard(fmu_dir: Path, component: Component, guid: str, *,
     return True
 
 
+def _packed_files(folder: Path) -> list[Path]:
+    """The files of an unzipped FMU that go into its archive, sorted."""
+    return sorted(p for p in folder.rglob("*")
+                  if p.is_file() and "__pycache__" not in p.relative_to(folder).parts)
+
+
 def _zip_dir(folder: Path, target: Path) -> None:
     """Zip ``folder`` into ``target`` byte for byte reproducibly."""
-    files = sorted(p for p in folder.rglob("*")
-                   if p.is_file() and "__pycache__" not in p.relative_to(folder).parts)
+    files = _packed_files(folder)
     # One part file per process: commands that rebuild a stale FMU at the same time
     # must not write into each other's file; the last complete one wins.
     tmp = target.with_name(f".{target.name}.{os.getpid()}.part")
@@ -502,9 +508,34 @@ def recorded_build(fmu: str | Path) -> dict | None:
     return data if isinstance(data, dict) and isinstance(data.get("options"), dict) else None
 
 
+def content_digest(members: Iterable[tuple[str, int, int]]) -> str:
+    """The digest of an FMU's members (archive name, CRC-32, size), its build record
+    aside: what the record's ``content`` holds, so that an FMU changed after its build
+    (by hand, by another tool) is told from the tool's own. The CRCs are those of the
+    archive's directory: checking needs no member inflated."""
+    digest = hashlib.sha256()
+    for name, crc, size in sorted(m for m in members if m[0] != BUILD_RECORD):
+        digest.update(f"{name}\0{crc}\0{size}\0".encode())
+    return digest.hexdigest()
+
+
+def changed_since_built(fmu: str | Path) -> bool:
+    """Whether the FMU file ``fmu`` differs from what its build record says was built
+    (False for an FMU whose record predates the ``content`` digest)."""
+    record = recorded_build(fmu)
+    if record is None or "content" not in record:
+        return False
+    with zipfile.ZipFile(fmu) as zf:
+        members = [(i.filename, i.CRC, i.file_size) for i in zf.infolist() if not i.is_dir()]
+    return content_digest(members) != record["content"]
+
+
 def _write_record(unzipped: Path, name: str, options: Mapping[str, object]) -> None:
+    content = content_digest(
+        (p.relative_to(unzipped).as_posix(), zlib.crc32(data), len(data))
+        for p in _packed_files(unzipped) for data in (p.read_bytes(),))
     record = {"model": name, "options": dict(options),
-              "digest": source_digest(name, options)}
+              "digest": source_digest(name, options), "content": content}
     path = unzipped / BUILD_RECORD
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(record, indent=2, sort_keys=True) + "\n", encoding="utf-8")

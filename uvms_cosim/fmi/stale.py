@@ -18,7 +18,7 @@ import zipfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
-from .build import build_fmus, recorded_build, source_digest
+from .build import build_fmus, changed_since_built, recorded_build, source_digest
 
 DEFAULT_OPTIONS = {"guard": True}
 """The options of ``uvms-cosim build``, used for an FMU that records none."""
@@ -43,11 +43,14 @@ def stale_reason(name: str, fmu: Path) -> str | None:
 
 
 def built_by_us(fmu: Path) -> bool:
-    """Whether uvms-cosim built the FMU file ``fmu``: it records its build, or (built by
-    a version that recorded none) its modelDescription names uvms-cosim as its
-    generation tool."""
+    """Whether the FMU file ``fmu`` is as uvms-cosim built it: it records its build
+    and is unchanged since, or (built by a version that recorded none) its
+    modelDescription names uvms-cosim as its generation tool."""
     if recorded_build(fmu) is not None:
-        return True
+        try:
+            return not changed_since_built(fmu)
+        except (OSError, zipfile.BadZipFile):
+            return False
     try:
         with zipfile.ZipFile(fmu) as zf:
             root = ET.fromstring(zf.read("modelDescription.xml"))
