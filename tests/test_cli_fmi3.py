@@ -41,9 +41,11 @@ def test_build_fmi3_standalone_defaults_to_its_own_folder(monkeypatch):
     assert cli_module.main(["build", "--fmi-version", "3", "--standalone"]) == 0
     assert cli_module.main(["build", "--fmi-version", "3"]) == 0
     assert cli_module.main(["build", "--standalone"]) == 0
-    assert calls == [(Path("build/fmus-fmi3-standalone"), True, 3),
-                     (Path("build/fmus-fmi3"), False, 3),
-                     (Path("build/fmus-standalone"), True, 2)]
+    assert cli_module.main(["build", "--force"]) == 0
+    assert calls == [(Path("build/fmus-fmi3-standalone"), True, 3, False),
+                     (Path("build/fmus-fmi3"), False, 3, False),
+                     (Path("build/fmus-standalone"), True, 2, False),
+                     (Path("build/fmus"), False, 2, True)]
 
 
 def test_unknown_fmi_version_is_refused():
