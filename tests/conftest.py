@@ -64,6 +64,47 @@ def standalone3_build(tmp_path_factory) -> tuple[subprocess.CompletedProcess, Pa
 
 
 @pytest.fixture(scope="session")
+def standalone3(standalone3_build, tmp_path_factory) -> dict[str, Path]:
+    """The standalone FMI 3.0 FMUs of the session's ``uvms-cosim build``, each unzipped:
+    {name: unzipped folder}."""
+    import zipfile
+
+    from uvms_cosim.fmi.declarations import COMPONENTS
+
+    done, out = standalone3_build
+    assert done.returncode == 0, done.stderr
+    unzipped = tmp_path_factory.mktemp("standalone3")
+    for name in COMPONENTS:
+        with zipfile.ZipFile(out / f"{name}.fmu") as z:
+            z.extractall(unzipped / name)
+    return {name: unzipped / name for name in COMPONENTS}
+
+
+_BUILD_STANDALONE = ("import sys; from pathlib import Path; "
+                     "from uvms_cosim.fmi.build import build_fmus; "
+                     "build_fmus(Path(sys.argv[1]), standalone=True)")
+
+
+@pytest.fixture(scope="session")
+def standalone(tmp_path_factory) -> dict[str, Path]:
+    """Every standalone FMI 2.0 FMU, built once per session in a child process into
+    ``DIR/fmus``, each unzipped into ``DIR/<name>``: {name: unzipped folder}."""
+    import zipfile
+
+    from uvms_cosim.fmi.declarations import COMPONENTS
+
+    out = tmp_path_factory.mktemp("standalone")
+    subprocess.run([sys.executable, "-c", _BUILD_STANDALONE, str(out / "fmus")], check=True,
+                   capture_output=True, timeout=900)
+    unzipped = {}
+    for name in COMPONENTS:
+        unzipped[name] = out / name
+        with zipfile.ZipFile(out / "fmus" / f"{name}.fmu") as z:
+            z.extractall(unzipped[name])
+    return unzipped
+
+
+@pytest.fixture(scope="session")
 def tank_fmu(tmp_path_factory) -> Path:
     """tests/c_fmu/Tank.c compiled into an FMU: a third-party FMU, independent of
     pythonfmu and of this project."""

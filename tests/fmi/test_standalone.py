@@ -24,10 +24,6 @@ REPO = Path(__file__).resolve().parents[2]
 GUARD_DIR = REPO / "uvms_cosim" / "fmi" / "guard"
 HOST_SOURCE = REPO / "tests" / "c_host" / "host.c"
 
-_BUILD = ("import sys; from pathlib import Path; from uvms_cosim.fmi.build import build_fmus; "
-          "build_fmus(Path(sys.argv[1]), standalone=True)")
-
-
 def python_installations() -> list[str]:
     """Every folder that holds a Python of this machine, the running venv included."""
     found = {sys.prefix, sys.base_prefix, *glob.glob("/usr/lib/python3*"),
@@ -44,20 +40,6 @@ def _can_hide() -> bool:
 
 needs_namespace = pytest.mark.skipif(not _can_hide(),
                                      reason="needs unshare -m (root) to hide Python")
-
-
-@pytest.fixture(scope="module")
-def standalone(tmp_path_factory) -> dict[str, Path]:
-    """The four standalone FMUs, built in a child process, unzipped."""
-    out = tmp_path_factory.mktemp("standalone")
-    subprocess.run([sys.executable, "-c", _BUILD, str(out / "fmus")], check=True,
-                   capture_output=True, timeout=900)
-    unzipped = {}
-    for name in COMPONENTS:
-        unzipped[name] = out / name
-        with zipfile.ZipFile(out / "fmus" / f"{name}.fmu") as z:
-            z.extractall(unzipped[name])
-    return unzipped
 
 
 def unzip_fmus(fmus: dict[str, Path], out: Path) -> dict[str, Path]:

@@ -44,15 +44,6 @@ H, STEPS = 1e-3, 300
 
 
 @pytest.fixture(scope="module")
-def standalone3(standalone3_build, tmp_path_factory) -> dict[str, Path]:
-    """The standalone FMI 3.0 FMUs of the session's ``uvms-cosim build``, unzipped."""
-    done, out = standalone3_build
-    assert done.returncode == 0, done.stderr
-    return unzip_fmus({name: out / f"{name}.fmu" for name in COMPONENTS},
-                  tmp_path_factory.mktemp("standalone3"))
-
-
-@pytest.fixture(scope="module")
 def normal3(fmus3, tmp_path_factory) -> dict[str, Path]:
     return unzip_fmus(fmus3, tmp_path_factory.mktemp("normal3"))
 

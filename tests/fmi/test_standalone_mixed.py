@@ -1,0 +1,152 @@
+"""Standalone FMI 2.0 and FMI 3.0 FMUs in one plain C process without Python, as a
+master that speaks both standards runs them: the first one instantiated starts the
+runtime it carries, the other runs on that interpreter, and each gives its outputs of
+a run alone."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from test_fmi3_c_host import _size, _token, _vr, compile_host3
+from test_standalone import (
+    GUARD_DIR,
+    HOST_SOURCE,
+    compile_host,
+    host_arguments,
+    needs_namespace,
+    packed_copy,
+    run_without_python,
+)
+from test_standalone3 import STEPS, H, _inputs, _outputs
+
+from uvms_cosim.fmi import runtime
+
+pytestmark = [pytest.mark.fmi, pytest.mark.slow]
+
+VERSION = ".".join(map(str, sys.version_info[:3]))
+PLATFORM = {2: "linux64", 3: "x86_64-linux"}
+CALL = {2: "fmi2Instantiate", 3: "fmi3InstantiateCoSimulation"}
+
+
+@pytest.fixture(scope="module")
+def mixed(tmp_path_factory) -> Path:
+    """tests/c_host/mixed.c compiled, outside the Python installations the tests hide."""
+    from uvms_cosim.fmi.guard3.build import fmi3_header_dir
+
+    out = tmp_path_factory.mktemp("mixed") / "mixed"
+    subprocess.run(["gcc", "-std=gnu11", "-O2", "-Wall", "-Wextra", "-Werror",
+                    f"-I{GUARD_DIR}", f"-I{fmi3_header_dir()}",
+                    str(HOST_SOURCE.with_name("mixed.c")), "-o", str(out), "-ldl", "-lm"],
+                   check=True, capture_output=True, text=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def loops(tmp_path_factory) -> dict[int, Path]:
+    """The single-standard loops, tests/c_host/loop.c and loop3.c, compiled: {version:
+    program}."""
+    out = tmp_path_factory.mktemp("loops")
+    return {2: compile_host(HOST_SOURCE.with_name("loop.c"), out / "loop"),
+            3: compile_host3(out / "loop3", HOST_SOURCE.with_name("loop3.c"))}
+
+
+def _wiring(version: int, instance: str, fmu: Path, name: str) -> list[str]:
+    """The wiring of loop.c (``version`` 2) or loop3.c (3) that runs FMU `name`
+    (unzipped in `fmu`) as `instance` alone: every Real or Float64 input set to a
+    non-zero value, every output recorded."""
+    if version == 2:
+        library, uri, guid, *options = host_arguments(fmu, name)
+        lines = [f"fmu {instance} {library} {uri} {guid}"]
+        lines += [f"set {instance} {options[k + 1].replace('=', ' ')}"
+                  for k in range(len(options)) if options[k] == "-r"]
+        return lines + [f"record {instance} {vr}"
+                        for vr in options[options.index("-o") + 1].split(",")]
+    lines = [f"fmu {instance} {fmu / 'binaries' / PLATFORM[3] / f'{name}.so'} "
+             f"{fmu / 'resources'}/ {_token(fmu)}"]
+    lines += [f"set {instance} {_vr(name, v)} " + " ".join(map(repr, values))
+              for v, values in _inputs(name).items()]
+    return lines + [f"record {instance} {_vr(name, v)} {_size(name, v)}"
+                    for v in _outputs(name)]
+
+
+def _mixed_wiring(version: int, lines: list[str]) -> list[str]:
+    """The lines of :func:`_wiring` as mixed.c reads them: the fmu statement says its
+    standard, and a record of FMI 2.0 counts its one value."""
+    fmu, *rest = lines
+    return [f"fmu{version}{fmu[len('fmu'):]}",
+            *(f"{line} 1" if version == 2 and line.startswith("record ") else line
+              for line in rest)]
+
+
+def _run(command: list[str], wiring: list[str], folder: Path) -> subprocess.CompletedProcess:
+    """`command` on `wiring` (written into `folder`) for 0.3 s at 1 ms, with every Python
+    installation hidden."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "wiring.txt").write_text("\n".join(wiring) + "\n")
+    return run_without_python([command[0], str(folder / "wiring.txt"), repr(H),
+                               repr(STEPS * H), *command[1:]])
+
+
+def _runtime_unpacked(fmu: Path) -> bool:
+    return (fmu / "resources" / runtime.RUNTIME_DIR).is_dir()
+
+
+PAIRS = {
+    "PD-2.0-then-NN-3.0": ((2, "PDController"), (3, "NNController")),
+    "NN-3.0-then-PD-2.0": ((3, "NNController"), (2, "PDController")),
+    "NN-2.0-then-NN-3.0": ((2, "NNController"), (3, "NNController")),
+    "NN-3.0-then-NN-2.0": ((3, "NNController"), (2, "NNController")),
+}
+"""Which standalone FMUs run together, in their order of instantiation: two models, and
+one model in both standards (whose Python modules have the same names)."""
+
+
+@needs_namespace
+@pytest.mark.parametrize("pair", list(PAIRS))
+def test_fmi2_and_fmi3_standalone_fmus_share_one_c_process_without_python(
+        standalone, standalone3, mixed, loops, tmp_path, pair):
+    """Instantiated in this order (logging on), each still packed as a host unzips
+    it: the first starts the Python runtime it carries, unpacked from its archive; the
+    second runs on that interpreter and leaves its own archive packed; every output of
+    each, step by step, is that of its run alone in loop.c or loop3.c, bit for bit."""
+    built = {2: standalone, 3: standalone3}
+    fmus = [(version, f"{name}{version}",
+             packed_copy(built[version][name], tmp_path / f"{name}{version}"), name)
+            for version, name in PAIRS[pair]]
+    wirings = [(version, _wiring(version, instance, fmu, name))
+               for version, instance, fmu, name in fmus]
+    together = [_mixed_wiring(version, lines) for version, lines in wirings]
+    # Both instantiated before any set or record of either.
+    done = _run([str(mixed), "-l"], [lines[0] for lines in together]
+                + [line for lines in together for line in lines[1:]], tmp_path / "mixed")
+    assert done.returncode == 0, done.stderr
+
+    (version, instance, fmu, _), (other_version, other, other_fmu, _) = fmus
+    home = fmu / "binaries" / PLATFORM[version] / ".." / ".." / "resources" / runtime.RUNTIME_DIR
+    assert done.stderr.splitlines() == [
+        "no python",
+        f"[OK] {instance} (logAll): {CALL[version]}: instance '{instance}' runs on Python "
+        f"{VERSION} started from {home} (unpacked from its archive now)",
+        f"[OK] {other} (logAll): {CALL[other_version]}: instance '{other}' runs on the "
+        f"Python {VERSION} already running in this process"]
+    assert (_runtime_unpacked(fmu), _runtime_unpacked(other_fmu)) == (True, False)
+
+    alone = []
+    for version, lines in wirings:
+        single = _run([str(loops[version])], lines, tmp_path / f"alone{version}")
+        assert (single.returncode, single.stderr) == (0, "no python\n"), single.stderr
+        alone.append([row.split(",") for row in single.stdout.splitlines()])
+    rows = [row.split(",") for row in done.stdout.splitlines()]
+    assert len(rows) == STEPS + 1 and float(rows[-1][0]) == STEPS * H
+    assert [row[0] for row in rows] == [row[0] for row in alone[0]] == [
+        row[0] for row in alone[1]]
+    width = len(alone[0][0]) - 1
+    assert [row[1:1 + width] for row in rows] == [row[1:] for row in alone[0]]
+    assert [row[1 + width:] for row in rows] == [row[1:] for row in alone[1]]
+    # Each answered its inputs, and the NN controller's adaptation moves its outputs.
+    for run in alone:
+        assert any(float(x) != 0.0 for x in run[-1][1:])
+    assert len({tuple(row[1:]) for row in rows}) == STEPS + 1
