@@ -7,13 +7,15 @@
  * WIRING has one statement a line ('#' starts a comment):
  *   fmu2 NAME LIBRARY RESOURCE_URI GUID     an FMI 2.0 instance
  *   fmu3 NAME LIBRARY RESOURCE_PATH TOKEN   an FMI 3.0 instance (at most 8 in all)
- *   set NAME VR VALUE...                    a Real (FMI 2.0: one value) or Float64 (an
- *                                           FMI 3.0 array: all its values) set in
+ *   set NAME VR VALUE...                    Real or Float64 values set in
  *                                           initialization mode
  *   connect FROM VR TO VR N                 N values of an output of FROM to an input
- *                                           of TO (N is 1 where either is FMI 2.0)
- *   record NAME VR N                        N values (1 for FMI 2.0) printed at every
- *                                           communication point
+ *                                           of TO
+ *   record NAME VR N                        N values printed at every communication
+ *                                           point
+ * N values at VR are, in an FMI 3.0 FMU, those of the variable VR (an array: all its
+ * values); in an FMI 2.0 FMU, the Reals VR, VR + 1, ... VR + N - 1 (the elements of a
+ * vector, declared one after another), so that a connection may join the two.
  * The instances are instantiated in the order of the wiring (-l: with loggingOn), and
  * each enters initialization mode with start time 0 and stop time STOP. At each
  * communication point the connections are applied in their order, the recorded values
@@ -110,13 +112,10 @@ static int find(const char *name, const char *line)
     return -1;
 }
 
-/* `n` values of instance `k`: checked against the largest array and FMI 2.0 scalars. */
-static size_t count(int k, unsigned n, const char *line)
+static size_t count(unsigned n, const char *line)
 {
     if (n < 1 || n > MAX_VALUES)
         bad_wiring("a value count out of 1..64", line);
-    if (fmus[k].version == 2 && n != 1)
-        bad_wiring("an FMI 2.0 Real is one value", line);
     return n;
 }
 
@@ -210,19 +209,15 @@ static void read_wiring(const char *path)
             link_t *s = &sets[n_sets++];
             *s = (link_t){0, find(a, line), 0, v1, 0, {0.0}};
             s->n = read_values(line + used, s->values, line);
-            count(s->to, (unsigned)s->n, line);
         } else if (sscanf(line, " connect %1023s %u %1023s %u %u", a, &v1, b, &v2, &n) == 5) {
             if (n_connections == MAX_LINKS)
                 bad_wiring("more than 256 connections", line);
-            const int from = find(a, line), to = find(b, line);
-            count(to, n, line);
-            connections[n_connections++] = (link_t){from, to, v1, v2, count(from, n, line),
-                                                    {0.0}};
+            connections[n_connections++] = (link_t){find(a, line), find(b, line), v1, v2,
+                                                    count(n, line), {0.0}};
         } else if (sscanf(line, " record %1023s %u %u", a, &v1, &n) == 3) {
             if (n_records == MAX_LINKS)
                 bad_wiring("more than 256 records", line);
-            const int k = find(a, line);
-            records[n_records++] = (link_t){0, k, 0, v1, count(k, n, line), {0.0}};
+            records[n_records++] = (link_t){0, find(a, line), 0, v1, count(n, line), {0.0}};
         } else if (strspn(line, " \t") != strlen(line)) {
             bad_wiring("no statement", line);
         }
@@ -231,12 +226,21 @@ static void read_wiring(const char *path)
 }
 
 /* The calls of the two standards that the run makes, each returning 0 or 1 (see
- * check). An FMI 2.0 get or set is of one Real. */
+ * check). */
+
+/* The FMI 2.0 value references of `n` values at `vr`: vr, vr + 1, ... */
+static const fmi2ValueReference *consecutive(unsigned vr, size_t n)
+{
+    static fmi2ValueReference refs[MAX_VALUES];
+    for (size_t e = 0; e < n; e++)
+        refs[e] = vr + (fmi2ValueReference)e;
+    return refs;
+}
 
 static int get(const fmu_t *f, unsigned vr, size_t n, double *values)
 {
     if (f->version == 2)
-        return check(f, "fmi2GetReal", f->fmi2GetReal(f->c, &vr, 1, values));
+        return check(f, "fmi2GetReal", f->fmi2GetReal(f->c, consecutive(vr, n), n, values));
     const fmi3ValueReference ref = vr;
     return check(f, "fmi3GetFloat64", f->fmi3GetFloat64(f->instance, &ref, 1, values, n));
 }
@@ -244,7 +248,7 @@ static int get(const fmu_t *f, unsigned vr, size_t n, double *values)
 static int set(const fmu_t *f, unsigned vr, size_t n, const double *values)
 {
     if (f->version == 2)
-        return check(f, "fmi2SetReal", f->fmi2SetReal(f->c, &vr, 1, values));
+        return check(f, "fmi2SetReal", f->fmi2SetReal(f->c, consecutive(vr, n), n, values));
     const fmi3ValueReference ref = vr;
     return check(f, "fmi3SetFloat64", f->fmi3SetFloat64(f->instance, &ref, 1, values, n));
 }

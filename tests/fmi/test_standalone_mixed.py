@@ -1,7 +1,8 @@
 """Standalone FMI 2.0 and FMI 3.0 FMUs in one plain C process without Python, as a
-master that speaks both standards runs them: the first one instantiated starts the
-runtime it carries, the other runs on that interpreter, and each gives its outputs of
-a run alone."""
+master that speaks both standards runs them (tests/c_host/mixed.c): the first one
+instantiated starts the runtime it carries, the others run on that interpreter; each
+gives the outputs of its run alone, and the paper loop across the two standards gives
+that of each standard's own loop."""
 
 from __future__ import annotations
 
@@ -14,13 +15,16 @@ from test_fmi3_c_host import _size, _token, _vr, compile_host3
 from test_standalone import (
     GUARD_DIR,
     HOST_SOURCE,
+    _references,
     compile_host,
     host_arguments,
     needs_namespace,
     packed_copy,
+    paper_wiring,
+    paper_with_pd,
     run_without_python,
 )
-from test_standalone3 import STEPS, H, _inputs, _outputs
+from test_standalone3 import PD_GAINS, STEPS, H, _inputs, _outputs
 
 from uvms_cosim.fmi import runtime
 
@@ -150,3 +154,108 @@ def test_fmi2_and_fmi3_standalone_fmus_share_one_c_process_without_python(
     for run in alone:
         assert any(float(x) != 0.0 for x in run[-1][1:])
     assert len({tuple(row[1:]) for row in rows}) == STEPS + 1
+
+
+def _values_at(model: str, variable: str, version: int) -> tuple[int, int]:
+    """The value reference and number of values of `variable` of `model` in mixed.c's
+    wiring: FMI 3.0, the variable's own; FMI 2.0, its first element's, the others
+    following it."""
+    references = _references(model, variable, version)
+    if version == 3:
+        (vr, names), = references
+        return vr, len(names)
+    first = references[0][0]
+    assert [vr for vr, _ in references] == list(range(first, first + len(references)))
+    return first, len(references)
+
+
+RECORDED = (("plant", "q"), ("traj", "q_d"), ("ctrl", "u_e"), ("pd", "u_e"))
+"""The signals that :func:`paper_wiring` records, in its order."""
+
+
+def _mixed_paper_wiring(standards: dict[str, int], fmus: dict[int, dict[str, Path]],
+                        scenario: dict) -> list[str]:
+    """mixed.c's wiring of the loop of `scenario`, each instance of the standard
+    `standards` gives it (its FMU in ``fmus[standard]``), connected across the
+    standards value reference to value reference."""
+    models = {instance: spec["fmu"] for instance, spec in scenario["components"].items()}
+    lines = []
+    for instance, model in models.items():
+        version, fmu = standards[instance], fmus[standards[instance]][model]
+        if version == 2:
+            library, uri, guid = host_arguments(fmu, model)[:3]
+            lines.append(f"fmu2 {instance} {library} {uri} {guid}")
+        else:
+            lines.append(f"fmu3 {instance} {fmu / 'binaries' / PLATFORM[3] / f'{model}.so'} "
+                         f"{fmu / 'resources'}/ {_token(fmu)}")
+
+    def at(instance: str, variable: str) -> str:
+        vr, n = _values_at(models[instance], variable, standards[instance])
+        return f"{instance} {vr}", n
+
+    for instance, spec in scenario["components"].items():
+        for variable, value in spec.get("parameters", {}).items():
+            values = value if isinstance(value, list) else [value]
+            where, n = at(instance, variable)
+            assert n == len(values)
+            lines.append(f"set {where} " + " ".join(map(repr, values)))
+    for source, target in scenario["connections"]:
+        (where_from, n), (where_to, m) = at(*source.split(".")), at(*target.split("."))
+        assert n == m
+        lines.append(f"connect {where_from} {where_to} {n}")
+    for instance, variable in RECORDED:
+        where, n = at(instance, variable)
+        lines.append(f"record {where} {n}")
+    return lines
+
+
+STANDARDS = {
+    "plant-2.0": {"plant": 2, "traj": 3, "ctrl": 3, "pd": 2},
+    "plant-3.0": {"plant": 3, "traj": 2, "ctrl": 2, "pd": 3},
+}
+"""Which standard each instance of the paper loop runs in; the plant is instantiated
+first."""
+
+
+@needs_namespace
+@pytest.mark.parametrize("standards", list(STANDARDS))
+def test_paper_loop_across_the_two_standards_equals_each_standard_alone(
+        standalone, standalone3, mixed, loops, tmp_path, standards):
+    """The paper NN loop with a PD controller beside it, two FMUs of each standard
+    connected to each other, in one C process without Python: the plant, first,
+    starts its runtime and the three others run on it; the results are those of the
+    same loop of FMI 2.0 FMUs in loop.c and of FMI 3.0 FMUs in loop3.c, bit for bit."""
+    scenario = paper_with_pd(PD_GAINS)
+    chosen = STANDARDS[standards]
+    built = {2: standalone, 3: standalone3}
+    packed = {version: {} for version in built}
+    for instance, spec in scenario["components"].items():
+        model, version = spec["fmu"], chosen[instance]
+        packed[version][model] = packed_copy(built[version][model],
+                                             tmp_path / "packed" / f"{model}{version}")
+    done = _run([str(mixed), "-l"], _mixed_paper_wiring(chosen, packed, scenario),
+                tmp_path / "mixed")
+    assert done.returncode == 0, done.stderr
+
+    plant = packed[chosen["plant"]]["UvmsArm"]
+    home = (plant / "binaries" / PLATFORM[chosen["plant"]] / ".." / ".." / "resources"
+            / runtime.RUNTIME_DIR)
+    assert done.stderr.splitlines() == [
+        "no python",
+        f"[OK] plant (logAll): {CALL[chosen['plant']]}: instance 'plant' runs on Python "
+        f"{VERSION} started from {home} (unpacked from its archive now)",
+        *(f"[OK] {instance} (logAll): {CALL[chosen[instance]]}: instance '{instance}' "
+          f"runs on the Python {VERSION} already running in this process"
+          for instance in ("traj", "ctrl", "pd"))]
+    assert [fmu.name for version in packed for fmu in packed[version].values()
+            if _runtime_unpacked(fmu)] == [plant.name]
+
+    for version in built:
+        wiring, _ = paper_wiring(built[version], version, scenario)
+        alone = _run([str(loops[version])], wiring.splitlines(), tmp_path / f"alone{version}")
+        assert (alone.returncode, alone.stderr) == (0, "no python\n"), alone.stderr
+        assert done.stdout == alone.stdout, version
+    rows = done.stdout.splitlines()
+    assert len(rows) == STEPS + 1 and len(rows[-1].split(",")) == 1 + 4 * 3
+    # The PD controller beside the loop took its gains and answered.
+    assert any(float(x) != 0.0 for x in rows[-1].split(",")[10:])
