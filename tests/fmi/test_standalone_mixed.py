@@ -6,6 +6,7 @@ that of each standard's own loop."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -19,6 +20,7 @@ from test_standalone import (
     compile_host,
     host_arguments,
     needs_namespace,
+    newer_pythons,
     packed_copy,
     paper_wiring,
     paper_with_pd,
@@ -259,3 +261,159 @@ def test_paper_loop_across_the_two_standards_equals_each_standard_alone(
     assert len(rows) == STEPS + 1 and len(rows[-1].split(",")) == 1 + 4 * 3
     # The PD controller beside the loop took its gains and answered.
     assert any(float(x) != 0.0 for x in rows[-1].split(",")[10:])
+
+
+CTYPES_MIXED = r"""
+import ctypes, json, sys
+# FMUS: a JSON list, in the order of instantiation, of {"version": 2 or 3, "library",
+# "id": the GUID or token, "resources": the URI or path, "sets": [[vr, [values]]],
+# "records": [[vr, n]]}; n values at vr of an FMI 2.0 FMU are the Reals vr, vr + 1 ...
+# Runs them side by side for STEPS steps of H; prints the rows (the time, then every
+# record of each FMU) as one JSON list, the log on stderr.
+fmus, h, steps = json.loads(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+B, D, I, P, S = ctypes.c_bool, ctypes.c_double, ctypes.c_int, ctypes.c_void_p, ctypes.c_size_t
+# The FMI 2.0 message comes as the format "%s" and its one argument.
+Log2 = ctypes.CFUNCTYPE(None, P, ctypes.c_char_p, I, ctypes.c_char_p, ctypes.c_char_p,
+                        ctypes.c_char_p)
+Log3 = ctypes.CFUNCTYPE(None, P, I, ctypes.c_char_p, ctypes.c_char_p)
+log2 = Log2(lambda env, name, status, category, form, text: print(f"[{status}] {text.decode()}",
+                                                                  file=sys.stderr))
+log3 = Log3(lambda env, status, category, text: print(f"[{status}] {text.decode()}",
+                                                      file=sys.stderr))
+class Callbacks(ctypes.Structure):
+    _fields_ = [("logger", Log2), ("allocate", P), ("free", P), ("step", P), ("env", P)]
+callbacks = Callbacks(log2, None, None, None, None)
+
+def refs(vr, n, version):
+    return (ctypes.c_uint * n)(*range(vr, vr + n)) if version == 2 else (ctypes.c_uint * 1)(vr)
+
+for f in fmus:
+    lib = f["lib"] = ctypes.CDLL(f["library"])
+    if f["version"] == 2:
+        lib.fmi2Instantiate.restype = P
+        lib.fmi2SetupExperiment.argtypes = [P, I, D, D, I, D]
+        lib.fmi2DoStep.argtypes = [P, D, D, I]
+        f["c"] = P(lib.fmi2Instantiate(b"py", 1, f["id"].encode(), f["resources"].encode(),
+                                       ctypes.byref(callbacks), 0, 1))
+    else:
+        lib.fmi3InstantiateCoSimulation.restype = P
+        lib.fmi3InstantiateCoSimulation.argtypes = [ctypes.c_char_p] * 3 + [B] * 4 + [
+            P, S, P, Log3, P]
+        lib.fmi3EnterInitializationMode.argtypes = [P, B, D, D, B, D]
+        lib.fmi3DoStep.argtypes = [P, D, D, B, P, P, P, P]
+        f["c"] = P(lib.fmi3InstantiateCoSimulation(
+            b"py", f["id"].encode(), f["resources"].encode(), False, True, False, False, None,
+            0, None, log3, None))
+    assert f["c"].value, "the instantiation returned NULL"
+
+def call(f, function, *args):
+    assert getattr(f["lib"], function)(f["c"], *args) == 0, function
+
+def values(f, vr, n):
+    out = (D * n)()
+    if f["version"] == 2:
+        call(f, "fmi2GetReal", refs(vr, n, 2), S(n), out)
+    else:
+        call(f, "fmi3GetFloat64", refs(vr, n, 3), S(1), out, S(n))
+    return list(out)
+
+for f in fmus:
+    if f["version"] == 2:
+        call(f, "fmi2SetupExperiment", 0, 0.0, 0.0, 1, steps * h)
+        call(f, "fmi2EnterInitializationMode")
+    else:
+        call(f, "fmi3EnterInitializationMode", False, 0.0, 0.0, True, steps * h)
+for f in fmus:
+    for vr, given in f["sets"]:
+        n = len(given)
+        if f["version"] == 2:
+            call(f, "fmi2SetReal", refs(vr, n, 2), S(n), (D * n)(*given))
+        else:
+            call(f, "fmi3SetFloat64", refs(vr, n, 3), S(1), (D * n)(*given), S(n))
+for f in fmus:
+    call(f, "fmi2ExitInitializationMode" if f["version"] == 2 else "fmi3ExitInitializationMode")
+flags, last = (B * 3)(), D()
+rows = []
+for k in range(steps + 1):
+    rows.append([k * h] + [x for f in fmus for vr, n in f["records"] for x in values(f, vr, n)])
+    for f in fmus if k < steps else ():
+        if f["version"] == 2:
+            call(f, "fmi2DoStep", k * h, h, 1)
+        else:
+            call(f, "fmi3DoStep", k * h, h, True, ctypes.byref(flags, 0),
+                 ctypes.byref(flags, 1), ctypes.byref(flags, 2), ctypes.byref(last))
+for f in fmus:
+    call(f, "fmi2Terminate" if f["version"] == 2 else "fmi3Terminate")
+    (f["lib"].fmi2FreeInstance if f["version"] == 2 else f["lib"].fmi3FreeInstance)(f["c"])
+print(json.dumps(rows))
+"""
+
+
+def _ctypes_fmus(wiring: list[str]) -> list[dict]:
+    """The FMUS argument of CTYPES_MIXED for the fmu, set and record statements of a
+    wiring of mixed.c, their order kept."""
+    fmus = {}
+    for line in wiring:
+        statement, instance, *rest = line.split()
+        if statement.startswith("fmu"):
+            library, resources, identity = rest
+            fmus[instance] = {"version": int(statement[len("fmu"):]), "library": library,
+                              "id": identity, "resources": resources, "sets": [],
+                              "records": []}
+        elif statement == "set":
+            fmus[instance]["sets"].append([int(rest[0]), [float(x) for x in rest[1:]]])
+        else:
+            assert statement == "record", line
+            fmus[instance]["records"].append([int(rest[0]), int(rest[1])])
+    return list(fmus.values())
+
+
+@pytest.mark.parametrize("pair", ["PD-2.0-then-NN-3.0", "NN-3.0-then-PD-2.0"])
+@pytest.mark.parametrize("python", newer_pythons()[:1], ids=lambda p: p.name)
+def test_python_host_of_another_version_runs_fmi2_and_fmi3_standalone_fmus_side_by_side(
+        standalone, standalone3, mixed, tmp_path, python, pair):
+    """In a host of another Python version, the first FMU loads the runtime it carries
+    into a link-map namespace of its own and the FMU of the other standard finds it
+    there; in a host of the build's version both share the host's interpreter and
+    unpack nothing; the outputs of both hosts, and of the C host, are the same, bit for
+    bit."""
+    built = {2: standalone, 3: standalone3}
+    runs, logs = {}, {}
+    for host in (python, Path(sys.executable)):
+        fmus = [(version, f"{name}{version}",
+                 packed_copy(built[version][name], tmp_path / host.name / f"{name}{version}"),
+                 name) for version, name in PAIRS[pair]]
+        together = [_mixed_wiring(version, _wiring(version, instance, fmu, name))
+                    for version, instance, fmu, name in fmus]
+        wiring = [line for lines in together for line in lines]
+        done = subprocess.run([str(host), "-I", "-c", CTYPES_MIXED,
+                               json.dumps(_ctypes_fmus(wiring)), repr(H), str(STEPS)],
+                              capture_output=True, text=True, timeout=300,
+                              env={"PATH": "/usr/bin:/bin"})
+        assert done.returncode == 0, done.stderr
+        runs[host] = json.loads(done.stdout)
+        logs[host] = [line for line in done.stderr.splitlines() if " runs on " in line]
+        unpacked = [_runtime_unpacked(fmu) for _, _, fmu, _ in fmus]
+        assert unpacked == ([True, False] if host == python else [False, False])
+    assert runs[python] == runs[Path(sys.executable)]
+    c_host = _run([str(mixed)], [lines[0] for lines in together]
+                  + [line for lines in together for line in lines[1:]], tmp_path / "c")
+    assert c_host.returncode == 0, c_host.stderr
+    assert runs[python] == [[float(x) for x in row.split(",")]
+                            for row in c_host.stdout.splitlines()]
+
+    version = subprocess.run([str(python), "-c", "import platform; "
+                              "print(platform.python_version())"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+    (first_version, first_name), (second_version, _) = PAIRS[pair]
+    home = (tmp_path / python.name / f"{first_name}{first_version}" / "binaries"
+            / PLATFORM[first_version] / ".." / ".." / "resources" / runtime.RUNTIME_DIR)
+    namespace = f"in a link-map namespace of its own (the host runs Python {version})"
+    assert logs[python] == [
+        f"[0] {CALL[first_version]}: instance 'py' runs on Python {VERSION} started from "
+        f"{home} (unpacked from its archive now), {namespace}",
+        f"[0] {CALL[second_version]}: instance 'py' runs on the Python {VERSION} another FMU "
+        f"started {namespace}"]
+    assert logs[Path(sys.executable)] == [
+        f"[0] {CALL[v]}: instance 'py' runs on the Python {VERSION} already running in this "
+        "process" for v in (first_version, second_version)]

@@ -148,16 +148,24 @@ static PyStatus configure(PyConfig *config, const embedded_python_setup *setup)
     return append_list(config, setup->extra_paths);
 }
 
+/* The libpython of this name that an FMU of this process already loaded into a
+ * namespace of its own, or NULL. */
+static void *find_isolated(const char *library)
+{
+    const char *name = strrchr(library, '/') ? strrchr(library, '/') + 1 : library;
+    void *handle = NULL;
+    for (Lmid_t id = 1; id < 16 && !handle; id++)
+        handle = dlmopen(id, name, RTLD_NOW | RTLD_NOLOAD);
+    return handle;
+}
+
 /* The runtime's namespace: the one where an FMU of this process already loaded a
  * libpython of this name, or a new one. In a new namespace, thread-specific keys are
  * reserved in its libc up to beyond the host's: both libcs number their keys from 0
  * in the same per-thread table. */
 static void *load_isolated(const char *library, char *error, size_t size)
 {
-    const char *name = strrchr(library, '/') ? strrchr(library, '/') + 1 : library;
-    void *handle = NULL;
-    for (Lmid_t id = 1; id < 16 && !handle; id++)
-        handle = dlmopen(id, name, RTLD_NOW | RTLD_NOLOAD);
+    void *handle = find_isolated(library);
     const int found = handle != NULL;
     if (!found)
         handle = dlmopen(LM_ID_NEWLM, library, RTLD_NOW);
@@ -230,8 +238,39 @@ static void preload(const embedded_python_setup *setup)
     fclose(list);
 }
 
+static void tell_shared_isolated(void)
+{
+    snprintf(origin, sizeof origin, "the Python %.*s another FMU started in a link-map "
+                                    "namespace of its own (the host runs Python %s)",
+             (int)strcspn(py.Py_GetVersion(), " "), py.Py_GetVersion(), host_version);
+}
+
+/* Sets *shared when another FMU of this process (of either FMI standard) started the
+ * runtime in a namespace of its own: this FMU runs on it, and its own runtime is
+ * neither unpacked nor read. */
+static int share_isolated(const embedded_python_setup *setup, int *shared, char *error,
+                          size_t size)
+{
+    *shared = 0;
+    if (!isolate || !find_isolated(setup->library))
+        return 0;
+    void *library = load_isolated(setup->library, error, size);
+    if (!library || resolve(library, setup->library, error, size))
+        return -1;
+    if (!py.Py_IsInitialized())  /* loaded there but not started: started below */
+        return 0;
+    tell_shared_isolated();
+    *shared = 1;
+    return 0;
+}
+
 static int start_here(const embedded_python_setup *setup, char *error, size_t size)
 {
+    int shared;
+    if (share_isolated(setup, &shared, error, size))
+        return -1;
+    if (shared)
+        return 0;
     char probe[PATH_MAX];
     snprintf(probe, sizeof probe, "%s/%s", setup->home, setup->stdlib_probe);
     /* Unpacked only here, where it is needed: a host whose own Python runs the FMU
@@ -259,10 +298,8 @@ static int start_here(const embedded_python_setup *setup, char *error, size_t si
     }
     if (resolve(library, setup->library, error, size))
         return -1;
-    if (isolate && py.Py_IsInitialized()) {  /* another FMU started it there */
-        snprintf(origin, sizeof origin, "the Python %.*s another FMU started in a link-map "
-                                        "namespace of its own (the host runs Python %s)",
-                 (int)strcspn(py.Py_GetVersion(), " "), py.Py_GetVersion(), host_version);
+    if (isolate && py.Py_IsInitialized()) {  /* another FMU started it there meanwhile */
+        tell_shared_isolated();
         return 0;
     }
 
