@@ -6,9 +6,11 @@ that of each standard's own loop."""
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -417,3 +419,24 @@ def test_python_host_of_another_version_runs_fmi2_and_fmi3_standalone_fmus_side_
     assert logs[Path(sys.executable)] == [
         f"[0] {CALL[v]}: instance 'py' runs on the Python {VERSION} already running in this "
         "process" for v in (first_version, second_version)]
+
+
+def _runtime_contents(fmu: Path) -> dict[str, list[str]]:
+    """What the runtime packed in the unzipped FMU `fmu` holds: its files, the standard
+    library modules in its zip, and the modules it imports as it starts."""
+    with zipfile.ZipFile(fmu / "resources" / runtime.PACKED) as packed:
+        with zipfile.ZipFile(io.BytesIO(packed.read(runtime.STDLIB_ZIP))) as stdlib:
+            modules = stdlib.namelist()
+        return {"files": sorted(packed.namelist()), "stdlib": sorted(modules),
+                "preload": packed.read(runtime.PRELOAD).decode().split()}
+
+
+def test_fmi2_and_fmi3_standalone_builds_carry_the_same_runtime(standalone, standalone3):
+    """Whichever FMU starts the interpreter, of either standard, the others run on its
+    runtime: it must hold what the slaves and pythonfmu or pythonfmu3 of both import."""
+    contents = {(version, name): _runtime_contents(fmu)
+                for version, built in ((2, standalone), (3, standalone3))
+                for name, fmu in built.items()}
+    first = contents[(2, "UvmsArm")]
+    for key, content in contents.items():
+        assert content == first, key
