@@ -440,3 +440,27 @@ def test_fmi2_and_fmi3_standalone_builds_carry_the_same_runtime(standalone, stan
     first = contents[(2, "UvmsArm")]
     for key, content in contents.items():
         assert content == first, key
+
+
+@needs_namespace
+def test_mixed_host_refuses_a_bad_wiring_and_names_a_failing_call(standalone, standalone3,
+                                                                  mixed, tmp_path):
+    for line, why in (("fmu4 x lib res id", "an fmu is fmu2 or fmu3"),
+                      ("record nobody 0 1", "no fmu of that name"),
+                      ("connect a 0 b", "no statement")):
+        done = _run([str(mixed)], [line], tmp_path / "bad")
+        assert (done.returncode, done.stdout) == (2, ""), line
+        assert done.stderr == f"no python\nmixed: {why} in the wiring line '{line}'\n"
+
+    pd = _wiring(2, "pd", standalone["PDController"], "PDController")
+    nn = _wiring(3, "nn", standalone3["NNController"], "NNController")
+    token = _token(standalone3["NNController"])
+    refused = _mixed_wiring(3, nn)[0].replace(f" {token}", " another-build")
+    done = _run([str(mixed)], [_mixed_wiring(2, pd)[0], refused], tmp_path / "token")
+    assert (done.returncode, done.stdout) == (1, "")
+    assert done.stderr.splitlines() == [
+        "no python",
+        "[Error] nn (logStatusError): fmi3InstantiateCoSimulation: instance 'nn': "
+        f"instantiationToken 'another-build' is not this FMU's '{token}' (another build of "
+        "NNController?)",
+        "mixed: fmi3InstantiateCoSimulation of nn returned NULL"]
