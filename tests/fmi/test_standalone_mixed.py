@@ -109,7 +109,7 @@ PAIRS = {
     "NN-3.0-then-NN-2.0": ((3, "NNController"), (2, "NNController")),
 }
 """Which standalone FMUs run together, in their order of instantiation: two models, and
-one model in both standards (whose Python modules have the same names)."""
+one model in both standards (two copies of its Python model in one interpreter)."""
 
 
 @needs_namespace
@@ -193,7 +193,7 @@ def _mixed_paper_wiring(standards: dict[str, int], fmus: dict[int, dict[str, Pat
             lines.append(f"fmu3 {instance} {fmu / 'binaries' / PLATFORM[3] / f'{model}.so'} "
                          f"{fmu / 'resources'}/ {_token(fmu)}")
 
-    def at(instance: str, variable: str) -> str:
+    def at(instance: str, variable: str) -> tuple[str, int]:
         vr, n = _values_at(models[instance], variable, standards[instance])
         return f"{instance} {vr}", n
 
