@@ -7,6 +7,7 @@ virtual environment that has numpy and fmpy but not uvms_cosim.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -312,7 +313,14 @@ def test_rebuild_is_byte_identical_except_model_description(fmus, tmp_path):
             if info.filename == "modelDescription.xml":
                 continue
             old, new = a.read(info.filename), b.read(info.filename)
-            if guids[0] in old:
+            if info.filename == build_module.BUILD_RECORD:
+                # The same sources and options; the members' digest follows the GUID.
+                old, new = json.loads(old), json.loads(new)
+                members = [(i.filename, i.CRC, i.file_size) for i in b.infolist()]
+                assert new.pop("content") == build_module.content_digest(members)
+                assert old.pop("content") != build_module.content_digest(members)
+                assert old == new
+            elif guids[0] in old:
                 # Compiled with the GUID (the FMI guard layer): its build id follows.
                 assert guids[1] in new, info.filename
             else:
