@@ -64,8 +64,8 @@ FMI3_STANDALONE_FMU_DIR = Path("build/fmus-fmi3-standalone")
 def build_command(out: Path, standalone: bool = False, fmi_version: int = 2,
                   force: bool = False) -> int:
     """``uvms-cosim build``: build every built-in FMU into ``out``; the paths go to
-    stdout, each FMU's size to stderr. An FMU file there that uvms-cosim did not build
-    is replaced only with ``force``."""
+    stdout, each FMU's size to stderr. An FMU file there that is not as uvms-cosim
+    built it is replaced only with ``force``."""
     from .fmi.build import build_fmus, buildable
 
     check_fmu_dir(out, must_exist=False, option="--out")
@@ -79,7 +79,7 @@ def build_command(out: Path, standalone: bool = False, fmi_version: int = 2,
         names = [p.name for p in foreign]
         listed = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
         it = "it" if len(names) == 1 else "them"
-        raise CommandError(f"--out {out}: holds {listed}, which uvms-cosim did not build; "
+        raise CommandError(f"--out {out}: holds {listed}, not as uvms-cosim built {it}; "
                            f"choose another --out, or add --force to replace {it}")
     for path in build_fmus(Path(out), standalone=standalone, fmi_version=fmi_version):
         print(path)
@@ -442,7 +442,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="each FMU carries its own Python runtime and numpy, to run where "
                         "no Python is installed")
     p.add_argument("--force", action="store_true",
-                   help="replace FMU files in --out that uvms-cosim did not build "
+                   help="replace FMU files in --out that are not as uvms-cosim built them "
                         "(its own builds are always replaced)")
     p = sub.add_parser("plot", help="draw the figures of results CSVs already on disk",
                        description="Draw the figures of run/compare from results CSVs "

@@ -206,7 +206,7 @@ def test_an_fmu_that_uvms_cosim_did_not_build_is_used_as_it_is(tmp_path, fmus):
     scenario = tmp_path / "pd.toml"
     text = (REPO / "scenarios" / "paper-pd.toml").read_text(encoding="utf-8")
     scenario.write_text(text.replace("stop = 5.0", "stop = 0.05"), encoding="utf-8")
-    note = (f"using PDController.fmu in {fmu_dir} as it is: not built by uvms-cosim, so not "
+    note = (f"using PDController.fmu in {fmu_dir} as it is: not as uvms-cosim built it, so not "
             "checked against the sources nor rebuilt\n")
     for extra in ((), ("--no-rebuild",)):
         done = cli("run", scenario, "--fmu-dir", fmu_dir, "--no-figures", "--quiet", "--out",
@@ -262,8 +262,8 @@ def test_build_replaces_its_own_fmus_but_not_anothers_without_force(tmp_path, fm
     stamp = {p.name: p.read_bytes() for p in out.iterdir()}
     done = cli("build", "--out", out, cwd=tmp_path)
     assert (done.returncode, done.stderr) == (
-        2, f"uvms-cosim: error: --out {out}: holds PDController.fmu, which uvms-cosim did "
-        "not build; choose another --out, or add --force to replace it\n")
+        2, f"uvms-cosim: error: --out {out}: holds PDController.fmu, not as uvms-cosim "
+        "built it; choose another --out, or add --force to replace it\n")
     assert {p.name: p.read_bytes() for p in out.iterdir()} == stamp
     (out / "UvmsArm.fmu").mkdir()
     done = cli("build", "--out", out, "--force", cwd=tmp_path)

@@ -5,7 +5,7 @@ Every FMU the tool builds records what it was built from
 declaration table, the guard, the build options and the builder's Python). An FMU
 whose record differs from the checkout, or has none, is stale: running it would
 silently simulate other code than the checkout's. A file with a built-in FMU's name
-that the tool did not build (another tool's FMU, one edited by hand) is not the
+that is not as the tool built it (another tool's FMU, one changed by hand) is not the
 tool's to replace: it is used as it is.
 """
 
@@ -104,7 +104,8 @@ def ensure_fmus(names: Iterable[str], fmu_dir: Path, *, rebuild: bool = True,
     Missing FMUs are built (for FMI 3.0 when the folder's other built-in FMUs are FMI
     3.0 builds); stale ones are rebuilt with the options they were built with, each
     case said in one line. With ``rebuild=False`` a stale FMU is an error. A file the
-    tool did not build is used as it is, never rebuilt, and said in one line.
+    tool did not build, or not as it is now, is used as it is, never rebuilt, and said in
+    one line.
 
     Raises
     ------
@@ -127,8 +128,10 @@ def ensure_fmus(names: Iterable[str], fmu_dir: Path, *, rebuild: bool = True,
             stale[name] = reason
     if foreign:
         files = ", ".join(f"{name}.fmu" for name in foreign)
-        say(f"using {files} in {fmu_dir} as {'it is' if len(foreign) == 1 else 'they are'}: "
-            "not built by uvms-cosim, so not checked against the sources nor rebuilt")
+        one = len(foreign) == 1
+        say(f"using {files} in {fmu_dir} as {'it is' if one else 'they are'}: not as "
+            f"uvms-cosim built {'it' if one else 'them'}, so not checked against the "
+            "sources nor rebuilt")
     if stale and not rebuild:
         reasons = "; ".join(sorted(set(stale.values())))
         raise FmuDirError(f"stale FMUs in {fmu_dir}: {', '.join(stale)} ({reasons}); rebuild "
