@@ -519,10 +519,12 @@ def content_digest(members: Iterable[tuple[str, int, int]]) -> str:
     return digest.hexdigest()
 
 
-def changed_since_built(fmu: str | Path) -> bool:
-    """Whether the FMU file ``fmu`` differs from what its build record says was built
-    (False for an FMU whose record predates the ``content`` digest)."""
-    record = recorded_build(fmu)
+def changed_since_built(fmu: str | Path, record: dict | None = None) -> bool:
+    """Whether the FMU file ``fmu`` differs from what its build record (``record``, when
+    the caller has read it already) says was built (False for an FMU without a record
+    or whose record predates the ``content`` digest)."""
+    if record is None:
+        record = recorded_build(fmu)
     if record is None or "content" not in record:
         return False
     with zipfile.ZipFile(fmu) as zf:

@@ -46,10 +46,11 @@ def built_by_us(fmu: Path) -> bool:
     """Whether the FMU file ``fmu`` is as uvms-cosim built it: it records its build
     and is unchanged since, or (built by a version that recorded none) its
     modelDescription names uvms-cosim as its generation tool."""
-    if recorded_build(fmu) is not None:
+    record = recorded_build(fmu)
+    if record is not None:
         try:
-            return not changed_since_built(fmu)
-        except (OSError, zipfile.BadZipFile):
+            return not changed_since_built(fmu, record)
+        except (OSError, zipfile.BadZipFile):  # replaced or truncated meanwhile
             return False
     try:
         with zipfile.ZipFile(fmu) as zf:
