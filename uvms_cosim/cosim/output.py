@@ -109,7 +109,7 @@ def foreign_entries(folder: Path) -> list[str]:
             if p != MANIFEST and p not in listed and not _companion(p, listed)]
 
 
-def _companion(name: str, files: set[str] | Sequence[str]) -> bool:
+def _companion(name: str, files: set[str]) -> bool:
     """True for a database's companion file (see :data:`DATABASE_COMPANIONS`) of one of
     ``files``."""
     return any(name.endswith(s) and name[:-len(s)] in files for s in DATABASE_COMPANIONS)
@@ -262,7 +262,8 @@ def write_manifest(folder: Path, command: Sequence[str]) -> None:
     """Write ``folder``'s manifest, listing every file in it now (a database's
     companions aside)."""
     present = [name for name in _files(folder) if name != MANIFEST]
-    files = [name for name in present if not _companion(name, present)]
+    everything = set(present)
+    files = [name for name in present if not _companion(name, everything)]
     data = {"written_by": WRITER, "version": __version__, "command": list(command),
             "written": datetime.now(UTC).isoformat(timespec="seconds"), "files": files}
     # Rewritten in place at the end of a sweep: a half-written manifest would make the
