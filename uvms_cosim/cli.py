@@ -282,8 +282,8 @@ def compare_command(scenarios: Sequence[str], out: Path | None, overrides: Seque
     if not in_process:  # the FMUs of every scenario built or rebuilt at once, said once
         ready_fmus(sorted({name for s in scenarios for name in builtin_names(load_scenario(s))}),
                    fmu_dir, rebuild)
-    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir, stop=stop, step=step,
-                        strict=strict, rebuild=rebuild) for s in scenarios]
+    prepared = [prepare(s, overrides, in_process, algorithm, fmu_dir, build=False, stop=stop,
+                        step=step, strict=strict) for s in scenarios]
     for p in prepared:
         _warn_unconnected(p)
     labels: list[str] = []
