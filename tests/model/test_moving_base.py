@@ -582,7 +582,6 @@ def test_float_recursion_is_the_inverse_dynamics(hydrodynamics):
             scale = np.abs(np.concatenate([tau, wrench])).max()
             assert np.abs(np.array(got_tau) - tau).max() <= 1e-13 * scale
             assert np.abs(np.array(got_wrench) - wrench).max() <= 1e-13 * scale
-            assert arm.bias_torques(q, dq, base, acc) == got_tau
 
 
 def test_float_speed_moments_take_the_same_branches():

@@ -556,10 +556,6 @@ class MovingBaseArm:
 
 
     # ------------------------------------------------------------------ fast path
-    def bias_torques(self, q, dq, base: BaseMotion, base_acceleration) -> tuple:
-        """The joint torques of :meth:`inverse_dynamics` at ddq = 0, (3 floats)."""
-        return self.bias(q, dq, base, base_acceleration)[0]
-
     def bias(self, q, dq, base: BaseMotion, base_acceleration) -> tuple:
         """(joint torques (3 floats), base wrench (6 floats)) of :meth:`inverse_dynamics`
         at ddq = 0; :meth:`recursion` on the values of ``base``."""

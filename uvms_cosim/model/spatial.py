@@ -40,16 +40,6 @@ def quaternion_to_rotation(quat: FloatArray) -> FloatArray:
     )
 
 
-def quaternion_rate(quat: FloatArray, omega: FloatArray) -> FloatArray:
-    """dq/dt = 1/2 q (0, omega) for the body-frame angular velocity omega, (4,)."""
-    w, x, y, z = (float(c) for c in quat)
-    p, q, r = (float(c) for c in omega)
-    return 0.5 * np.array(
-        [-x * p - y * q - z * r, w * p + y * r - z * q, w * q + z * p - x * r,
-         w * r + x * q - y * p]
-    )
-
-
 def rotation_floats(w: float, x: float, y: float, z: float) -> tuple[float, ...]:
     """:func:`quaternion_to_rotation` of a unit quaternion on floats: its 9 entries row by
     row (for the RK4 stages, where numpy's per-call cost would dominate)."""
